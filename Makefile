@@ -1,0 +1,37 @@
+# Two commands do all the set-up on a fresh machine (Python 3.11, git, make, pip):
+#   make run    create .venv if missing, install, run the pipeline, print a summary
+#   make test   same set-up, then the test suite
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV ?= .venv
+BIN := $(abspath $(VENV))/bin
+export PATH := $(BIN):$(PATH)
+export PYTHONUNBUFFERED := 1
+
+.PHONY: setup run test test-all bench ui params clean-data
+
+setup: $(VENV)/.installed
+
+$(VENV)/.installed: pyproject.toml
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	@touch $@
+
+run: setup
+	dvc repro
+	contactguard summary
+
+test: setup
+	pytest -m "not slow"
+
+test-all: setup
+	pytest
+
+bench: setup
+	python benchmarks/run_all.py
+
+ui: setup
+	mlflow ui --backend-store-uri sqlite:///mlflow.db --host 127.0.0.1 --port 5000
+
+params: setup
+	contactguard config compose

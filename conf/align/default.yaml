@@ -1,0 +1,1 @@
+tolerance_s: 0.05

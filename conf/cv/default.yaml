@@ -1,0 +1,3 @@
+k: 4
+shuffle: true
+select_by: grouped

@@ -1,0 +1,2 @@
+libraries: [sklearn_gbm, sklearn_hist, xgboost, lightgbm]
+n_threads: 2

@@ -1,0 +1,2 @@
+seed: 7
+placements: 5

@@ -1,0 +1,131 @@
+"""Typed, validated configuration.
+
+``conf/`` (Hydra) is the source of truth; ``params.yaml`` is its committed
+composition, which every stage reads through :func:`load_params`. A wrong value
+is refused with one line that names the key.
+
+Each concern owns its section's model in its own package (``rig.config``,
+``vision.config``...); this module only puts them together.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from contactguard import paths
+from contactguard.errors import ConfigError
+
+
+class Section(BaseModel):
+    """Base of every config section: unknown keys are errors, values are frozen."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class MlflowConfig(Section):
+    tracking_uri: str = "sqlite:///mlflow.db"
+    experiment: str = Field(min_length=1)
+    registered_model: str = Field(min_length=1)
+
+    def resolved_tracking_uri(self) -> str:
+        """``MLFLOW_TRACKING_URI`` wins over the configured one."""
+        return os.environ.get("MLFLOW_TRACKING_URI") or self.tracking_uri
+
+
+# The section models are imported here, not above, so that each package's
+# config module can import Section from this one.
+from contactguard.dataset.config import AlignConfig  # noqa: E402
+from contactguard.evaluation.config import EvaluateConfig  # noqa: E402
+from contactguard.learners.config import ModelConfig  # noqa: E402
+from contactguard.online.config import RunnerConfig  # noqa: E402
+from contactguard.recordings.config import SourceConfig  # noqa: E402
+from contactguard.rig.config import SimConfig  # noqa: E402
+from contactguard.tuning.config import CVConfig, TuneConfig  # noqa: E402
+from contactguard.vision.config import VisionConfig  # noqa: E402
+
+
+class Params(Section):
+    seed: int = Field(ge=0)
+    mlflow: MlflowConfig
+    source: SourceConfig
+    sim: SimConfig
+    vision: VisionConfig
+    align: AlignConfig
+    cv: CVConfig
+    model: ModelConfig
+    tune: TuneConfig
+    evaluate: EvaluateConfig
+    runner: RunnerConfig
+
+
+def _format_error(err: ValidationError, source: str) -> str:
+    first = err.errors()[0]
+    key = ".".join(str(p) for p in first["loc"]) or "(top level)"
+    kind = first["type"]
+    if kind == "missing":
+        what = "is missing"
+    elif kind == "extra_forbidden":
+        what = "is not a known key"
+    else:
+        what = f"{first['msg']} (got {first.get('input')!r})"
+    more = f" (and {len(err.errors()) - 1} more)" if len(err.errors()) > 1 else ""
+    return f"{source}: {key} {what}{more}; fix it in conf/ and run 'contactguard config compose'"
+
+
+def params_from_dict(data: dict[str, Any], source: str = "params") -> Params:
+    """Validate a plain dict (parsed params.yaml or a composed config)."""
+    try:
+        return Params.model_validate(data)
+    except ValidationError as err:
+        raise ConfigError(_format_error(err, source)) from None
+
+
+def load_params(path: str | os.PathLike[str] = paths.PARAMS) -> Params:
+    """Read and validate ``params.yaml``."""
+    p = Path(path)
+    if not p.exists():
+        raise ConfigError(f"{p}: not found; run 'contactguard config compose' in the project root")
+    try:
+        data = yaml.safe_load(p.read_text())
+    except yaml.YAMLError as err:
+        raise ConfigError(f"{p}: not valid YAML ({err.__class__.__name__}); regenerate it with 'contactguard config compose'") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{p}: expected a mapping at the top level")
+    return params_from_dict(data, str(p))
+
+
+def compose(overrides: list[str] | None = None, conf_dir: str | os.PathLike[str] = paths.CONF_DIR) -> dict[str, Any]:
+    """Compose ``conf/`` with Hydra (no Hydra runtime, as DVC does) into a plain dict."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from hydra.errors import HydraException
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    try:
+        with initialize_config_dir(config_dir=str(Path(conf_dir).resolve()), version_base=None):
+            cfg = hydra_compose(config_name="config", overrides=list(overrides or []))
+        data = OmegaConf.to_container(cfg, resolve=True)
+    except (HydraException, OmegaConfBaseException) as err:
+        raise ConfigError(f"{conf_dir}: cannot compose: {str(err).splitlines()[0]}") from None
+    assert isinstance(data, dict)
+    return data  # type: ignore[return-value]
+
+
+def write_params(
+    overrides: list[str] | None = None,
+    path: str | os.PathLike[str] = paths.PARAMS,
+    conf_dir: str | os.PathLike[str] = paths.CONF_DIR,
+) -> Path:
+    """Rewrite ``params.yaml`` from ``conf/``, refusing a composition that does not validate."""
+    from contactguard.io import write_text_atomically
+
+    data = compose(overrides, conf_dir)
+    params_from_dict(data, f"{conf_dir} composed")
+    header = "# Generated from conf/ by 'contactguard config compose'. Edit conf/, not this file.\n"
+    return write_text_atomically(header + yaml.safe_dump(data, sort_keys=False), path)

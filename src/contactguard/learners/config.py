@@ -1,0 +1,16 @@
+"""Which learning libraries to compare and their shared knobs (group ``model``)."""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import Field
+
+from contactguard.config import Section
+
+Library = Literal["sklearn_gbm", "sklearn_hist", "xgboost", "lightgbm"]
+
+
+class ModelConfig(Section):
+    libraries: list[Library] = Field(min_length=1)
+    n_threads: int = Field(ge=1)
