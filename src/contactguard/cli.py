@@ -21,7 +21,12 @@ config_app = typer.Typer(help="The Hydra configuration in conf/ and its composit
 app.add_typer(config_app, name="config")
 
 # Packages that add their own commands: each module has ``register(app)``.
-COMMAND_MODULES = ("contactguard.online.commands", "contactguard.tracking.commands")
+COMMAND_MODULES = (
+    "contactguard.rig.commands",
+    "contactguard.online.commands",
+    "contactguard.evaluation.commands",
+    "contactguard.tracking.commands",
+)
 
 
 @app.command("stage")
