@@ -72,7 +72,10 @@ def _format_error(err: ValidationError, source: str) -> str:
     elif kind == "extra_forbidden":
         what = "is not a known key"
     else:
-        what = f"{first['msg']} (got {first.get('input')!r})"
+        got = first.get("input")
+        # a check that spans a section gets the whole section as input: leave it out
+        shown = "" if isinstance(got, (dict, list)) else f" (got {got!r})"
+        what = f"{first['msg']}{shown}"
     more = f" (and {len(err.errors()) - 1} more)" if len(err.errors()) > 1 else ""
     return f"{source}: {key} {what}{more}; fix it in conf/ and run 'contactguard config compose'"
 

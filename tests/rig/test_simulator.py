@@ -1,0 +1,162 @@
+"""Sessions and the dataset: determinism, metadata, scenarios, writers, the stage and the command."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+
+from contactguard.config import load_params
+from contactguard.rig.config import SimConfig
+from contactguard.rig.scenarios import Rig, _centre, build_rig, plan_sessions
+from contactguard.rig.simulator import generate, simulate_all, simulate_session
+
+from .conftest import tiny_config
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def test_the_same_seed_gives_identical_tables(cfg: SimConfig) -> None:
+    first = simulate_all(cfg)
+    second = simulate_all(cfg)
+    assert len(first) == len(second) == 2
+    for a, b in zip(first, second, strict=True):
+        assert a.meta.to_dict() == b.meta.to_dict()
+        pd.testing.assert_frame_equal(a.fbg, b.fbg)
+        pd.testing.assert_frame_equal(a.motors, b.motors)
+        pd.testing.assert_frame_equal(a.ground_truth, b.ground_truth)
+        pd.testing.assert_frame_equal(a.frames, b.frames)
+    other = simulate_all(cfg.model_copy(update={"seed": 8}))
+    assert not np.allclose(other[0].fbg["f0_n0"].to_numpy(), first[0].fbg["f0_n0"].to_numpy(), equal_nan=True)
+
+
+def test_default_dataset_is_the_papers() -> None:
+    cfg = load_params(ROOT / "params.yaml").sim
+    rig = build_rig(cfg)
+    plans = plan_sessions(cfg, rig)
+    offline = [p for p in plans if p.role == "offline"]
+    unseen = [p for p in plans if p.role == "unseen"]
+    # five placements of one hard oval, ~57,000 FBG samples
+    assert len(offline) == cfg.placements == 5
+    assert {p.material for p in offline} == {"abs"}
+    assert sum(round(p.duration_s * cfg.fbg.rate_hz) for p in offline) == 57_000
+    assert len({p.placement_id for p in offline}) == 5
+    # gelatin, foam, ABS at new places and a hand, a few thousand samples each
+    assert {p.material for p in unseen} == {"gelatin", "foam", "abs", "hand"}
+    for material in ("gelatin", "foam", "abs", "hand"):
+        n = sum(round(p.duration_s * cfg.fbg.rate_hz) for p in unseen if p.material == material)
+        assert 2_000 <= n <= 10_000
+    places = [_centre(p.obstacle) for p in offline]
+    for p in unseen:
+        if p.material == "abs":
+            assert min(np.hypot(*(_centre(p.obstacle) - c)) for c in places) >= 6e-3
+    # strokes hit, nearly miss and sweep the far side
+    kinds = {s.kind for p in offline for s in p.strokes}
+    assert {"hit", "near_miss", "far_side"} <= kinds
+    assert all(p.touches for p in unseen if p.material == "hand")
+    # more placements keep the first ones
+    more = plan_sessions(cfg.model_copy(update={"placements": 8}), rig)
+    assert [p.obstacle for p in more[:5]] == [p.obstacle for p in offline]
+    assert sum(p.role == "offline" for p in more) == 8
+
+
+def test_session_tables_and_metadata(cfg: SimConfig, rig: Rig) -> None:
+    plan = plan_sessions(cfg, rig)[0]
+    session, stats = simulate_session(plan, cfg, rig)
+    meta = session.meta
+    assert (meta.role, meta.material, meta.placement_id, meta.seed) == ("offline", "abs", "p0", plan.seed)
+    assert meta.channel_names == [f"f{f}_n{n}" for f in range(3) for n in range(3)]
+    assert list(session.fbg.columns) == ["t_ns", *meta.channel_names]
+    assert len(session.fbg) == 300 and (np.diff(session.fbg.t_ns) == 10_000_000).all()
+    assert session.fbg.t_ns.dtype == np.int64
+    wl = session.fbg[meta.channel_names].to_numpy()
+    assert np.nanmin(wl) > 1500 and np.nanmax(wl) < 1600
+    assert list(session.motors.columns) == ["t_ns", "position_left_m", "position_right_m", "tension_left_n", "tension_right_n"]
+    gt = session.ground_truth
+    assert gt is not None and list(gt.columns) == ["t_ns", "contact", "contact_s_m", "force_n", "penetration_m"]
+    assert (gt.t_ns.to_numpy() == session.fbg.t_ns.to_numpy()).all()
+    assert gt.contact.dtype == np.int8
+    assert gt.contact_s_m.isna().to_numpy().tolist() == (gt.contact == 0).to_list()
+    assert abs(len(session.frames) - 90) <= 2
+    assert stats.n_fbg == 300 and 300 + stats.n_frames <= stats.solves <= 300 + 90  # an FBG sample or a camera exposure each
+    json.dumps(meta.to_dict())  # the metadata is JSON, as both writers need
+
+
+def _tiny_params(tmp: Path) -> None:
+    params = yaml.safe_load((ROOT / "params.yaml").read_text())
+    params["sim"] |= {
+        "placements": 1,
+        "offline_duration_s": 2.0,
+        "unseen": [{"material": "foam", "count": 1, "duration_s": 2.0}],
+        "workers": 1,
+    }
+    (tmp / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+
+
+def test_generate_writes_mcap_sessions_that_read_back(tmp_path: Path) -> None:
+    from contactguard.recordings import mcap_io
+
+    cfg = tiny_config(offline_duration_s=2.0, unseen=[])
+    out = tmp_path / "sim"
+    out.mkdir()
+    summary = generate(cfg, out, "mcap")
+    assert summary["offline_samples"] == 200 and summary["unseen_samples"] == 0
+    assert summary["solves_per_s"] > 0 and summary["bytes"] > 0
+    (path,) = sorted(out.glob("*.mcap"))
+    session, _ = mcap_io.read_session(path)
+    original, _ = simulate_session(plan_sessions(cfg, build_rig(cfg))[0], cfg, build_rig(cfg))
+    assert session.meta.extra["camera_clock"] == original.meta.extra["camera_clock"]
+    assert np.allclose(session.fbg[session.meta.channel_names].to_numpy(),
+                       original.fbg[original.meta.channel_names].to_numpy(), equal_nan=True)
+    assert len(session.frames) == len(original.frames)
+
+
+@pytest.mark.slow
+def test_simulate_stage_writes_data_report_and_mlflow_run(in_tmp_project: Path) -> None:
+    from contactguard.stages import simulate
+
+    _tiny_params(in_tmp_project)
+    simulate.main()
+    files = sorted(p.name for p in (in_tmp_project / "data/raw/sim").iterdir())
+    assert files == ["sim-offline-abs-p0.mcap", "sim-unseen-foam-0.mcap"]
+    report = json.loads((in_tmp_project / "reports/simulate.json").read_text())
+    assert report["offline_samples"] == 200 and report["unseen_samples"] == 200
+    assert "foam" in report["unseen"] and report["wall_s"] > 0
+
+    import mlflow
+
+    runs = mlflow.search_runs(experiment_names=["contactguard"])
+    assert len(runs) == 1 and runs["params.sim.placements"].iloc[0] == "1"
+    assert runs["metrics.offline_samples"].iloc[0] == 200
+
+
+def test_simulate_command_writes_csv_folders(tmp_path: Path) -> None:
+    from typer.testing import CliRunner
+
+    from contactguard.cli import app
+
+    _tiny_params(tmp_path)
+    out = tmp_path / "csv"
+    result = CliRunner().invoke(
+        app, ["simulate", "--format", "csv", "--out", str(out), "--params", str(tmp_path / "params.yaml")]
+    )
+    assert result.exit_code == 0, result.output
+    assert sorted(p.name for p in out.iterdir()) == ["sim-offline-abs-p0", "sim-unseen-foam-0"]
+    meta = json.loads((out / "sim-unseen-foam-0" / "meta.json").read_text())
+    assert (meta["role"], meta["material"], meta["placement_id"]) == ("unseen", "foam", "u-foam-0")
+    fbg = pd.read_csv(out / "sim-offline-abs-p0" / "fbg.csv")
+    assert len(fbg) == 200 and (out / "sim-offline-abs-p0" / "camera" / "frames.csv").is_file()
+
+
+def test_simulate_command_refuses_an_unknown_format(tmp_path: Path) -> None:
+    from typer.testing import CliRunner
+
+    from contactguard.cli import app
+
+    result = CliRunner().invoke(app, ["simulate", "--format", "hdf5", "--out", str(tmp_path / "x")])
+    assert result.exit_code != 0
+    assert "--format 'hdf5'" in str(result.exception or result.output)
