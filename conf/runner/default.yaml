@@ -1,6 +1,37 @@
+# The online runner (contactguard run / sonify / demo); see docs/online.md.
+# models:/<name>@<alias>, models:/<name>/<version>, or a models/<library> folder
 model_uri: models:/contactguard-collision@champion
+# auto: the fastest predictor that reproduces ONNX Runtime within 1e-6
+predictor: auto
+# a sensor silent longer than this is reported lost (/sensor 0)
 sensor_timeout_s: 0.05
+heartbeat_hz: 10.0
+status_repeat_s: 1.0
+demo_dir: reports/demo
+stream:
+  kind: udp            # udp | osc | replay | lsl
+  host: 127.0.0.1
+  port: 9000
+  channel_names: [f0_n0, f0_n1, f0_n2, f1_n0, f1_n1, f1_n2, f2_n0, f2_n1, f2_n2]
+  allow_from: []       # sender IPs accepted; empty: any
+  osc_address: /contactguard/fbg
+  replay_path: null
+  replay_speed: 1.0    # 0: as fast as possible
+  lsl_name: contactguard-fbg
 osc:
   host: 127.0.0.1
   port: 9001
   prefix: /contactguard
+# used only when the model carries no thresholds of its own
+thresholds:
+  "on": 0.6
+  "off": 0.4
+  min_hold_s: 0.25
+sound:
+  sample_rate_hz: 22050
+  silent_below: 0.3
+  tone_low_hz: 440.0
+  tone_high_hz: 880.0
+  pulse_low_hz: 2.0
+  pulse_high_hz: 10.0
+  gain: 0.3

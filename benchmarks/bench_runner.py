@@ -1,0 +1,271 @@
+"""The online runner's speed: per-row model time of each predictor candidate,
+and a loopback stream at 1 kHz from a sender process through the runner to an
+OSC receiver process, with 1 % malformed packets mixed in.
+
+Writes reports/bench/runner.json. Usage:
+    python benchmarks/bench_runner.py [--duration 60] [--rate 1000] [--malformed 0.01]
+
+The model is the paper's configuration (sklearn GradientBoostingClassifier,
+500 trees, depth 3, learning rate 0.6, log2 features) trained on synthetic
+9-channel sessions, so the figures do not depend on a pipeline run.
+Latency is from the sender's send (the packet's t_ns, CLOCK_MONOTONIC) to the
+receiver's arrival of the matching /probability message (the same clock).
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing as mp
+import os
+import socket
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from contactguard import paths
+from contactguard.io import write_json_atomically
+
+
+def _train(tmp: Path) -> tuple[Any, bytes, np.ndarray, np.ndarray, list[str]]:
+    from skl2onnx import to_onnx
+    from sklearn.ensemble import GradientBoostingClassifier
+
+    from contactguard.recordings.synthetic import synthetic_session
+
+    sessions = [synthetic_session(f"b{k}", duration_s=20.0, camera_rate_hz=None, seed=k) for k in range(3)]
+    channels = sessions[0].meta.channel_names
+    x = np.concatenate([s.fbg[channels].to_numpy() for s in sessions]).astype(np.float32)
+    # the synthetic contact is nearly separable; noise in the labels makes the trees full-sized
+    y = np.concatenate([s.ground_truth["contact"].to_numpy() for s in sessions])
+    rng = np.random.default_rng(0)
+    y = np.where(rng.random(len(y)) < 0.1, 1 - y, y)
+    clf = GradientBoostingClassifier(n_estimators=500, max_depth=3, learning_rate=0.6, max_features="log2", random_state=0).fit(x, y)
+    onx = to_onnx(clf, x[:1], options={id(clf): {"zipmap": False}}, target_opset={"": 17, "ai.onnx.ml": 3})
+    return clf, onx.SerializeToString(), x, y, channels
+
+
+def _per_row(fn: Any, rows: np.ndarray, setter: Any, n: int) -> dict[str, float]:
+    ts = np.empty(n, dtype=np.int64)
+    for k in range(n):
+        setter(rows[k % len(rows)])
+        t0 = time.perf_counter_ns()
+        fn()
+        ts[k] = time.perf_counter_ns() - t0
+    return {"p50": round(float(np.percentile(ts, 50)) / 1e3, 2), "p99": round(float(np.percentile(ts, 99)) / 1e3, 2), "n": n}
+
+
+def candidates(clf: Any, onnx_bytes: bytes, x: np.ndarray, y: np.ndarray, n: int = 20000) -> dict[str, Any]:
+    from contactguard.online.predictor import CompiledForestPredictor, NumpyForestPredictor, OrtPredictor, parse_forest
+
+    rows = x[np.random.default_rng(1).permutation(len(x))[:4000]]
+    ref = OrtPredictor(onnx_bytes, x.shape[1]).predict_batch(rows)
+    out: dict[str, Any] = {}
+    forest = parse_forest(onnx_bytes)
+    preds = [OrtPredictor(onnx_bytes, x.shape[1], m) for m in ("run", "ortvalue", "iobinding")]
+    preds += [NumpyForestPredictor(forest), CompiledForestPredictor(forest)]
+    for p in preds:
+        got = []
+        for r in rows[:1000]:
+            p.x[:] = r
+            got.append(p.predict())
+        diff = float(np.abs(np.asarray(got) - ref[:1000]).max())
+
+        def setter(r: np.ndarray, p: Any = p) -> None:
+            p.x[:] = r
+
+        out[p.name] = _per_row(p.predict, rows, setter, n) | {"max_abs_diff_vs_onnxruntime": diff}
+    buf = np.zeros((1, x.shape[1]), dtype=np.float32)
+
+    def sk() -> None:
+        clf.predict_proba(buf)
+
+    out["sklearn-predict_proba"] = _per_row(sk, rows, lambda r: buf.__setitem__(0, r), 2000) | {
+        "max_abs_diff_vs_onnxruntime": float(np.abs(clf.predict_proba(rows[:1000])[:, 1] - ref[:1000]).max())
+    }
+    try:
+        import lightgbm as lgb
+
+        booster = lgb.train(
+            {"objective": "binary", "num_leaves": 8, "max_depth": 3, "learning_rate": 0.6, "verbose": -1, "num_threads": 1},
+            lgb.Dataset(x, y), num_boost_round=500,
+        )
+        b64 = np.zeros((1, x.shape[1]))
+        out["lightgbm-native-predict (own 500-tree model)"] = _per_row(
+            lambda: booster.predict(b64, num_threads=1), rows, lambda r: b64.__setitem__(0, r), 5000
+        ) | {"max_abs_diff_vs_onnxruntime": None}
+    except Exception as err:  # a benchmark reports what it could not measure
+        out["lightgbm-native-predict"] = {"error": f"{err.__class__.__name__}: {err}"}
+    try:
+        import tl2cgen  # noqa: F401
+        out["tl2cgen"] = {"note": "installed but not measured here"}
+    except ImportError:
+        out["tl2cgen"] = {"note": "not installed (not a dependency); see docs/online.md for a measurement"}
+    return out
+
+
+# ---------------------------------------------------------------- processes
+
+
+def _sender(port: int, rate_hz: float, duration_s: float, malformed: float, values: np.ndarray, ready: Any, result: Any) -> None:
+    from contactguard.online import packet
+
+    rng = np.random.default_rng(2)
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    dest = ("127.0.0.1", port)
+    n = int(rate_hz * duration_s)
+    period = int(1e9 / rate_hz)
+    good = bad = 0
+    kinds = [b"\x00" * 7, b"garbage!" * 8, b"CGFB\x01\x00\x05\x00" + b"\x00" * 32]
+    ready.wait()
+    start = time.monotonic_ns()
+    for i in range(n):
+        due = start + i * period
+        now = time.monotonic_ns()
+        if due > now:
+            time.sleep((due - now) / 1e9)
+        if rng.random() < malformed:
+            k = int(rng.integers(0, 4))
+            tx.sendto(packet.encode(i, time.monotonic_ns(), np.full(9, np.nan)) if k == 3 else kinds[k], dest)
+            bad += 1
+            continue
+        tx.sendto(packet.encode(i, time.monotonic_ns(), values[i % len(values)]), dest)
+        good += 1
+    tx.close()
+    result.put({"sent": good, "malformed_sent": bad, "send_s": (time.monotonic_ns() - start) / 1e9})
+
+
+def _receiver(port_q: Any, capacity: int, prefix: str, done: Any, result: Any) -> None:
+    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rx.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
+    rx.bind(("127.0.0.1", 0))
+    port_q.put(rx.getsockname()[1])
+    rx.settimeout(0.2)
+    arrivals = np.zeros(capacity, dtype=np.int64)
+    address = f"{prefix}/probability".encode()
+    k = other = 0
+    while not done.is_set():
+        try:
+            data = rx.recv(256)
+        except TimeoutError:
+            continue
+        t = time.monotonic_ns()
+        if data.startswith(address) and k < capacity:
+            arrivals[k] = t
+            k += 1
+        else:
+            other += 1
+    rx.close()
+    path = Path(os.environ.get("TMPDIR", "/tmp")) / f"cg-bench-arrivals-{os.getpid()}.npy"
+    np.save(path, arrivals[:k])
+    result.put({"probabilities_received": k, "other_messages": other, "arrivals": str(path)})
+
+
+def stream(onnx_bytes: bytes, channels: list[str], values: np.ndarray, rate_hz: float, duration_s: float, malformed: float) -> dict[str, Any]:
+    from contactguard.online.config import RunnerConfig
+    from contactguard.online.model import OnlineModel
+    from contactguard.online.runner import OscOut, Runner, build_detector
+    from contactguard.online.sources import UdpSource
+
+    ctx = mp.get_context("spawn")
+    cfg = RunnerConfig(model_uri="bench")
+    model = OnlineModel("bench", onnx_bytes, channels, channels, {"raw": True}, None, "sklearn_gbm")
+    detector, notes = build_detector(model, cfg)
+    port_q, results, done, ready = ctx.Queue(), ctx.Queue(), ctx.Event(), ctx.Event()
+    n = int(rate_hz * duration_s)
+    rec = ctx.Process(target=_receiver, args=(port_q, n + 10, cfg.osc.prefix, done, results))
+    rec.start()
+    osc_port = port_q.get(timeout=30)
+    src = UdpSource("127.0.0.1", 0, len(channels))
+    snd = ctx.Process(target=_sender, args=(src.address[1], rate_hz, duration_s, malformed, values, ready, results))
+    snd.start()
+    runner = Runner(detector, src, OscOut("127.0.0.1", osc_port, cfg.osc.prefix), cfg, trace=True, timing=True)
+    load_before = os.getloadavg()
+    import threading
+
+    def stopper() -> None:
+        snd.join(duration_s + 60)
+        time.sleep(0.5)
+        runner.stop()
+
+    threading.Thread(target=stopper, daemon=True).start()
+    ready.set()
+    stats = runner.run(duration_s=duration_s + 90)
+    load_after = os.getloadavg()
+    time.sleep(0.3)
+    done.set()
+    got = [results.get(timeout=30), results.get(timeout=30)]
+    rec.join(10)
+    snd_res = next(r for r in got if "sent" in r)
+    rec_res = next(r for r in got if "arrivals" in r)
+    arrivals = np.load(rec_res["arrivals"])
+    os.unlink(rec_res["arrivals"])
+    src.close()
+    runner.out.close()
+    t_sent, _, _ = runner.trace_arrays()
+    m = min(len(arrivals), len(t_sent))
+    lat_ms = (arrivals[:m] - t_sent[:m]) / 1e6
+    model_us = np.asarray(runner.model_ns) / 1e3
+    lost = snd_res["sent"] - stats.received
+    return {
+        "rate_hz": rate_hz,
+        "duration_s": duration_s,
+        "sent": snd_res["sent"],
+        "malformed_sent": snd_res["malformed_sent"],
+        "received": stats.received,
+        "lost": lost,
+        "malformed_dropped": sum(stats.dropped.values()),
+        "dropped_by_reason": stats.dropped,
+        "seq_missing": stats.seq_missing,
+        "osc_probabilities_received": rec_res["probabilities_received"],
+        "latency_ms": {
+            "p50": round(float(np.percentile(lat_ms, 50)), 4),
+            "p99": round(float(np.percentile(lat_ms, 99)), 4),
+            "max": round(float(lat_ms.max()), 4),
+            "n": int(m),
+            # arrivals are matched to samples by order; exact only when nothing was lost
+            "matched_by_order": lost == 0 and rec_res["probabilities_received"] == stats.received,
+        },
+        "model_us": {"p50": round(float(np.percentile(model_us, 50)), 2), "p99": round(float(np.percentile(model_us, 99)), 2), "max": round(float(model_us.max()), 2)},
+        "predictor": detector.predictor.name,
+        "notes": notes,
+        "sender_send_s": snd_res["send_s"],
+        "loadavg_before": load_before,
+        "loadavg_after": load_after,
+    }
+
+
+def main(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--duration", type=float, default=60.0)
+    ap.add_argument("--rate", type=float, default=1000.0)
+    ap.add_argument("--malformed", type=float, default=0.01)
+    ap.add_argument("--out", type=Path, default=paths.BENCH / "runner.json")
+    args = ap.parse_args(argv)
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        os.environ.setdefault("CONTACTGUARD_CACHE_DIR", str(Path(tmp) / "cache"))
+        t0 = time.perf_counter()
+        clf, onnx_bytes, x, y, channels = _train(Path(tmp))
+        train_s = time.perf_counter() - t0
+        cands = candidates(clf, onnx_bytes, x, y)
+        for name, r in cands.items():
+            print(f"{name:48s} {r}", flush=True)
+        result = stream(onnx_bytes, channels, x.astype(np.float64), args.rate, args.duration, args.malformed)
+    report = {
+        "machine": {"cpus": os.cpu_count(), "platform": sys.platform},
+        "model": {"kind": "sklearn GradientBoostingClassifier", "n_estimators": 500, "max_depth": 3, "features": 9, "train_s": round(train_s, 2)},
+        "model_candidates_us": cands,
+        **result,
+    }
+    write_json_atomically(report, args.out)
+    print({k: report[k] for k in ("sent", "received", "lost", "malformed_dropped", "latency_ms", "model_us", "predictor", "loadavg_before", "loadavg_after")})
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

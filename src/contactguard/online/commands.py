@@ -1,0 +1,168 @@
+"""``contactguard run``, ``contactguard sonify`` and ``contactguard demo``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from contactguard.errors import ContactguardError
+
+
+def _settings() -> tuple[Any, str | None]:
+    """The runner section and the MLflow URI from params.yaml, or the defaults
+    when run outside a project (MLFLOW_TRACKING_URI wins either way)."""
+    import os
+
+    from contactguard import paths
+    from contactguard.config import load_params
+    from contactguard.online.config import RunnerConfig
+
+    if paths.PARAMS.exists():
+        params = load_params()
+        return params.runner, params.mlflow.resolved_tracking_uri()
+    return RunnerConfig(model_uri="models:/contactguard-collision@champion"), os.environ.get("MLFLOW_TRACKING_URI") or "sqlite:///mlflow.db"
+
+
+def _with(cfg: Any, **changes: Any) -> Any:
+    """``cfg`` with the options given on the command line (None = keep), validated."""
+    from contactguard.config import _format_error
+    from contactguard.errors import ConfigError
+    from pydantic import ValidationError
+
+    data = cfg.model_dump()
+    for dotted, value in changes.items():
+        if value is None:
+            continue
+        node = data
+        *parents, leaf = dotted.split(".")
+        for k in parents:
+            node = node[k]
+        node[leaf] = value
+    try:
+        return type(cfg).model_validate(data)
+    except ValidationError as err:
+        raise ConfigError(_format_error(err, "command line").replace("fix it in conf/ and run 'contactguard config compose'", "fix the option")) from None
+
+
+def _load(cfg: Any, tracking_uri: str | None) -> tuple[Any, Any, list[str]]:
+    from contactguard.online.model import load_model
+    from contactguard.online.runner import build_detector
+
+    model = load_model(cfg.model_uri, tracking_uri)
+    detector, notes = build_detector(model, cfg)
+    return model, detector, notes
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("run")
+    def run(
+        model: Annotated[str | None, typer.Option(help="models:/<name>@<alias>, models:/<name>/<version> or a models/<library> folder")] = None,
+        source: Annotated[str | None, typer.Option(help="udp, osc, replay or lsl (runner.stream.kind)")] = None,
+        host: Annotated[str | None, typer.Option(help="address to listen on (udp, osc)")] = None,
+        port: Annotated[int | None, typer.Option(help="port to listen on (udp, osc)")] = None,
+        replay: Annotated[Path | None, typer.Option(help="replay this MCAP file or CSV session folder")] = None,
+        speed: Annotated[float | None, typer.Option(help="replay speed, 1 = real time, 0 = as fast as possible")] = None,
+        osc_host: Annotated[str | None, typer.Option(help="where OSC goes")] = None,
+        osc_port: Annotated[int | None, typer.Option(help="where OSC goes")] = None,
+        duration: Annotated[float | None, typer.Option(help="stop after this many seconds")] = None,
+        predictor: Annotated[str | None, typer.Option(help="auto, compiled or onnxruntime")] = None,
+        play: Annotated[bool, typer.Option(help="also play the built-in sound live (needs sounddevice)")] = False,
+    ) -> None:
+        """Stream FBG samples through the champion model and send OSC (Ctrl-C stops)."""
+        from rich.console import Console
+
+        from contactguard.online.model import check_layout
+        from contactguard.online.runner import OscOut, Runner
+        from contactguard.online.sound import LivePlayer
+        from contactguard.online.sources import LslSource, OscSource, ReplaySource, UdpSource, read_recording
+
+        console = Console(stderr=True, soft_wrap=True)
+        cfg, tracking_uri = _settings()
+        cfg = _with(
+            cfg, model_uri=model, predictor=predictor,
+            **{
+                "stream.kind": "replay" if replay is not None and source is None else source,
+                "stream.host": host, "stream.port": port,
+                "stream.replay_path": str(replay) if replay is not None else None,
+                "stream.replay_speed": speed, "osc.host": osc_host, "osc.port": osc_port,
+            },
+        )
+        stream = cfg.stream
+        mdl, detector, notes = _load(cfg, tracking_uri)
+        if stream.kind == "replay":
+            if not stream.replay_path:
+                raise ContactguardError("runner.stream.kind=replay needs a session: give --replay PATH")
+            session = read_recording(stream.replay_path, stream.channel_names)
+            check_layout(mdl, session.meta.channel_names, f"session {stream.replay_path}")
+            src: Any = ReplaySource(session, stream.replay_speed)
+            where = f"session {stream.replay_path} at {stream.replay_speed:g}x"
+        elif stream.kind == "lsl":
+            src = LslSource(stream.lsl_name, len(stream.channel_names))
+            check_layout(mdl, src.channel_names or stream.channel_names, f"LSL stream {stream.lsl_name!r}")
+            where = f"LSL stream {stream.lsl_name!r}"
+        else:
+            check_layout(mdl, stream.channel_names, "runner.stream.channel_names")
+            cls = UdpSource if stream.kind == "udp" else OscSource
+            kwargs = {"address": stream.osc_address} if stream.kind == "osc" else {}
+            src = cls(stream.host, stream.port, len(stream.channel_names), allow_from=stream.allow_from, **kwargs)
+            where = f"{stream.kind} on {src.address[0]}:{src.address[1]}"
+        console.print(f"model {mdl.describe()}")
+        for note in notes:
+            console.print(f"  {note}")
+        out = OscOut(cfg.osc.host, cfg.osc.port, cfg.osc.prefix)
+        player = None
+        if play:
+            player = LivePlayer(cfg.sound)
+            player.open()
+        runner = Runner(detector, src, out, cfg, on_update=player.update if player else None)
+        console.print(f"listening: {where}; OSC to {cfg.osc.host}:{cfg.osc.port}{cfg.osc.prefix}/...")
+        try:
+            stats = runner.run(duration_s=duration)
+        except KeyboardInterrupt:
+            stats = runner.stats
+            stats.ended = "interrupted"
+        finally:
+            src.close()
+            out.close()
+            if player:
+                player.close()
+        typer.echo(json.dumps(stats.to_dict()))
+
+    @app.command("sonify")
+    def sonify(
+        session: Annotated[Path, typer.Argument(help="an MCAP file or a CSV session folder")],
+        out: Annotated[Path, typer.Option("-o", "--out", help="the WAV file to write")],
+        model: Annotated[str | None, typer.Option(help="model URI or folder (default runner.model_uri)")] = None,
+    ) -> None:
+        """Render a recorded session as sound through the model (the runner's sound, offline)."""
+        from contactguard.online.model import check_layout
+        from contactguard.online.runner import replay_trace
+        from contactguard.online.sound import render_trace, write_wav
+        from contactguard.online.sources import read_recording
+
+        cfg, tracking_uri = _settings()
+        cfg = _with(cfg, model_uri=model)
+        mdl, detector, _ = _load(cfg, tracking_uri)
+        rec = read_recording(session, cfg.stream.channel_names)
+        check_layout(mdl, rec.meta.channel_names, f"session {session}")
+        trace = replay_trace(detector, rec)
+        audio = render_trace(trace, cfg.sound, cfg.sensor_timeout_s)
+        write_wav(audio, cfg.sound.sample_rate_hz, out)
+        typer.echo(f"wrote {out} ({len(audio) / cfg.sound.sample_rate_hz:.1f} s, {int(trace.state.sum())} samples in collision)")
+
+    @app.command("demo")
+    def demo(
+        session_id: Annotated[str | None, typer.Option("--session", help="an unseen session id (default: the first)")] = None,
+        model: Annotated[str | None, typer.Option(help="model URI or folder (default runner.model_uri)")] = None,
+        out_dir: Annotated[Path | None, typer.Option(help="default runner.demo_dir")] = None,
+    ) -> None:
+        """Replay an unseen session through the champion: a WAV and a plot of probability against the labels."""
+        from contactguard.online.demo import run_demo
+
+        cfg, tracking_uri = _settings()
+        cfg = _with(cfg, model_uri=model, demo_dir=str(out_dir) if out_dir else None)
+        wav, png, summary = run_demo(cfg, tracking_uri, session_id)
+        typer.echo(f"wrote {wav} and {png}: {summary}")

@@ -1,0 +1,297 @@
+"""Where FBG samples come from: UDP packets, OSC messages, a replayed recording,
+or a Lab Streaming Layer inlet.
+
+Every source has one method, ``receive(timeout_s)``: 1 when a sample is ready
+(``values``, shape (C,), ``t_ns`` and ``seq`` hold it until the next call), 0
+when nothing valid came in time, -1 when the stream has ended. A bad packet is
+never an exception: it is dropped, counted by reason in ``drops``, and
+``receive`` returns 0.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import math
+import socket
+import time
+from collections import Counter
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from contactguard.errors import ConfigError, ContactguardError, RecordingError
+from contactguard.online import packet
+from contactguard.recordings.session import Session
+
+
+class Source(Protocol):
+    values: np.ndarray
+    t_ns: int
+    seq: int
+    received: int
+    drops: Counter[str]
+    # the layout the stream itself declares (replay, LSL), or None (udp, osc: from config)
+    channel_names: list[str] | None
+
+    def receive(self, timeout_s: float) -> int: ...
+
+    def close(self) -> None: ...
+
+
+def _bind(host: str, port: int, what: str) -> socket.socket:
+    try:
+        family = socket.AF_INET6 if ipaddress.ip_address(host).version == 6 else socket.AF_INET
+    except ValueError:
+        raise ConfigError(f"runner.stream.host: {host!r} is not an IP address; use one, e.g. 127.0.0.1") from None
+    sock = socket.socket(family, socket.SOCK_DGRAM)
+    # A deep receive buffer rides out a scheduling hiccup of the runner without loss.
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
+    try:
+        sock.bind((host, port))
+    except OSError as err:
+        sock.close()
+        raise ContactguardError(f"{what}: cannot listen on {host}:{port} ({err.strerror}); choose another runner.stream.port") from None
+    return sock
+
+
+class UdpSource:
+    """The binary packet of :mod:`contactguard.online.packet` on ``host:port``."""
+
+    channel_names = None
+
+    def __init__(self, host: str, port: int, n_channels: int, allow_from: list[str] | tuple[str, ...] = ()) -> None:
+        self.sock = _bind(host, port, "udp source")
+        self.address: tuple[str, int] = self.sock.getsockname()[:2]
+        self._decoder = packet.PacketDecoder(n_channels)
+        self._allow = frozenset(allow_from)
+        self._counts = [0] * len(packet.REASONS)
+        self.not_allowed = 0
+        self.values = self._decoder.values
+        self.t_ns = 0
+        self.seq = 0
+        self.received = 0
+        self.seq_missing = 0  # packets never seen, from gaps in the sequence numbers
+        self.seq_reordered = 0
+        self._last_seq: int | None = None
+
+    @property
+    def drops(self) -> Counter[str]:
+        c = Counter({r: n for r, n in zip(packet.REASONS[1:], self._counts[1:], strict=True) if n})
+        if self.not_allowed:
+            c["not_allowed"] = self.not_allowed
+        return c
+
+    def receive(self, timeout_s: float) -> int:
+        sock = self.sock
+        sock.settimeout(timeout_s if timeout_s > 0 else 0.0)
+        try:
+            n, addr = sock.recvfrom_into(self._decoder.buffer)
+        except (TimeoutError, BlockingIOError, InterruptedError):
+            return 0
+        if self._allow and addr[0] not in self._allow:
+            self.not_allowed += 1
+            return 0
+        dec = self._decoder
+        code = dec.decode(n)
+        if code:
+            self._counts[code] += 1
+            return 0
+        self.values = dec.values
+        self.t_ns = dec.t_ns
+        seq = dec.seq
+        last = self._last_seq
+        if last is not None:
+            gap = (seq - last - 1) & 0xFFFFFFFF
+            if gap >= 0x80000000:
+                self.seq_reordered += 1
+            else:
+                self.seq_missing += gap
+        self._last_seq = seq
+        self.seq = seq
+        self.received += 1
+        return 1
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class OscSource:
+    """OSC messages ``address ,f...f`` (one float per channel) on ``host:port``.
+
+    OSC carries no device time: ``t_ns`` is the host's monotonic receive time.
+    """
+
+    channel_names = None
+
+    def __init__(self, host: str, port: int, n_channels: int, address: str = "/contactguard/fbg", allow_from: list[str] | tuple[str, ...] = ()) -> None:
+        from pythonosc.osc_message import OscMessage
+
+        self._parse = OscMessage
+        self.sock = _bind(host, port, "osc source")
+        self.address: tuple[str, int] = self.sock.getsockname()[:2]
+        self.osc_address = address
+        self.n_channels = n_channels
+        self._allow = frozenset(allow_from)
+        self.values = np.zeros(n_channels, dtype=np.float64)
+        self.t_ns = 0
+        self.seq = 0
+        self.received = 0
+        self.drops: Counter[str] = Counter()
+
+    def receive(self, timeout_s: float) -> int:
+        self.sock.settimeout(timeout_s if timeout_s > 0 else 0.0)
+        try:
+            data, addr = self.sock.recvfrom(65536)
+        except (TimeoutError, BlockingIOError, InterruptedError):
+            return 0
+        if self._allow and addr[0] not in self._allow:
+            self.drops["not_allowed"] += 1
+            return 0
+        try:
+            msg = self._parse(data)
+            params = msg.params
+        except Exception:  # python-osc raises several types (ParseError, IndexError, ...) on garbage
+            self.drops["garbage"] += 1
+            return 0
+        if msg.address != self.osc_address:
+            self.drops["wrong_address"] += 1
+            return 0
+        if len(params) != self.n_channels:
+            self.drops["wrong_channels"] += 1
+            return 0
+        v = self.values
+        for i, x in enumerate(params):
+            if type(x) is not float and type(x) is not int:
+                self.drops["bad_type"] += 1
+                return 0
+            if not math.isfinite(x):
+                self.drops["non_finite"] += 1
+                return 0
+            v[i] = x
+        self.t_ns = time.monotonic_ns()
+        self.seq += 1
+        self.received += 1
+        return 1
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+def read_recording(path: str | Path, channel_names: list[str] | None = None) -> Session:
+    """A recorded session (MCAP file or CSV session folder), read as recorded:
+    lost peaks stay NaN (the runner drops them as it would live)."""
+    from contactguard.recordings import csv_io, mcap_io
+    from contactguard.recordings.reading import ReadOptions
+
+    p = Path(path)
+    kw = {"channel_names": tuple(channel_names)} if channel_names else {}
+    options = ReadOptions(fill_nan_max_samples=0, verify_images=False, **kw)
+    if p.is_dir() and csv_io.is_session_folder(p):
+        session, _ = csv_io.read_session(p, options=options)
+    elif p.is_file() and p.suffix.lower() == ".mcap":
+        session, _ = mcap_io.read_session(p, options=options)
+    else:
+        raise RecordingError(f"{p}: neither an MCAP file nor a CSV session folder (holding fbg.csv); give a recorded session")
+    return session
+
+
+class ReplaySource:
+    """A recorded session's FBG samples, at ``speed`` times real speed (0: as
+    fast as possible). NaN samples are dropped and counted, as live."""
+
+    def __init__(self, session: Session, speed: float = 1.0) -> None:
+        self.channel_names = list(session.meta.channel_names)
+        fbg = session.fbg
+        self.session_id = session.meta.session_id
+        self._t = fbg["t_ns"].to_numpy(dtype=np.int64)
+        self._v = np.ascontiguousarray(fbg[self.channel_names].to_numpy(dtype=np.float64))
+        self._finite = np.isfinite(self._v).all(axis=1)
+        self.speed = float(speed)
+        self._i = 0
+        self._start_ns: int | None = None
+        self.values = self._v[0] if len(self._v) else np.zeros(len(self.channel_names))
+        self.t_ns = 0
+        self.seq = 0
+        self.received = 0
+        self.drops: Counter[str] = Counter()
+
+    def __len__(self) -> int:
+        return len(self._t)
+
+    def receive(self, timeout_s: float) -> int:
+        i = self._i
+        if i >= len(self._t):
+            return -1
+        if self.speed > 0:
+            now = time.monotonic_ns()
+            if self._start_ns is None:
+                self._start_ns = now
+            due = self._start_ns + int((self._t[i] - self._t[0]) / self.speed)
+            wait_s = (due - now) / 1e9
+            if wait_s > timeout_s:
+                time.sleep(max(timeout_s, 0.0))
+                return 0
+            if wait_s > 0:
+                time.sleep(wait_s)
+        self._i = i + 1
+        if not self._finite[i]:
+            self.drops["non_finite"] += 1
+            return 0
+        self.values = self._v[i]
+        self.t_ns = int(self._t[i])
+        self.seq = i
+        self.received += 1
+        return 1
+
+    def close(self) -> None:
+        pass
+
+
+class LslSource:
+    """A Lab Streaming Layer inlet (optional extra ``lsl``), resolved by stream name."""
+
+    def __init__(self, name: str, n_channels: int, resolve_timeout_s: float = 5.0) -> None:
+        try:
+            import pylsl
+        except ImportError:
+            raise ContactguardError(
+                "runner.stream.kind=lsl needs pylsl, which is not installed; pip install 'contactguard[lsl]' or use udp/osc"
+            ) from None
+        streams = pylsl.resolve_byprop("name", name, timeout=resolve_timeout_s)
+        if not streams:
+            raise ContactguardError(f"no LSL stream named {name!r} found in {resolve_timeout_s:g} s; start the sender or fix runner.stream.lsl_name")
+        info = streams[0]
+        self.inlet = pylsl.StreamInlet(info, max_buflen=1)
+        labels: list[str] = []
+        ch = self.inlet.info().desc().child("channels").child("channel")
+        while not ch.empty():
+            labels.append(ch.child_value("label"))
+            ch = ch.next_sibling()
+        self.channel_names = labels or None
+        self.n_channels = n_channels
+        self.values = np.zeros(n_channels, dtype=np.float64)
+        self.t_ns = 0
+        self.seq = 0
+        self.received = 0
+        self.drops: Counter[str] = Counter()
+
+    def receive(self, timeout_s: float) -> int:
+        sample, ts = self.inlet.pull_sample(timeout=max(timeout_s, 0.0))
+        if sample is None:
+            return 0
+        if len(sample) != self.n_channels:
+            self.drops["wrong_channels"] += 1
+            return 0
+        v = np.asarray(sample, dtype=np.float64)
+        if not np.isfinite(v).all():
+            self.drops["non_finite"] += 1
+            return 0
+        self.values = v
+        self.t_ns = int(ts * 1e9)
+        self.seq += 1
+        self.received += 1
+        return 1
+
+    def close(self) -> None:
+        self.inlet.close_stream()

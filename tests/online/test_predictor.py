@@ -1,0 +1,109 @@
+"""The single-row predictors give the probabilities of batch prediction, and
+the selection falls back to ONNX Runtime where a faster one cannot be trusted."""
+
+from __future__ import annotations
+
+import numpy as np
+import onnx
+import pytest
+from onnx import helper
+
+from contactguard.dataset.features import make_transform
+from contactguard.errors import ModelError
+from contactguard.online.predictor import (
+    CompiledForestPredictor,
+    NumpyForestPredictor,
+    OrtPredictor,
+    parse_forest,
+    probe_inputs,
+    select_predictor,
+)
+from online.conftest import TinyModel, export_onnx, session
+
+
+def _rows(tiny_model: TinyModel) -> np.ndarray:
+    s = session(seed=11)
+    return make_transform(tiny_model.spec, tiny_model.channel_names)(s.fbg[tiny_model.channel_names].to_numpy())
+
+
+def _single(pred, rows: np.ndarray) -> np.ndarray:  # noqa: ANN001
+    out = []
+    for r in rows:
+        pred.x[:] = r
+        out.append(pred.predict())
+    return np.asarray(out)
+
+
+@pytest.mark.parametrize("mode", ["run", "ortvalue", "iobinding"])
+def test_onnxruntime_single_row_matches_sklearn(tiny_model: TinyModel, mode: str) -> None:
+    rows = _rows(tiny_model)
+    pred = OrtPredictor(tiny_model.onnx_bytes, rows.shape[1], mode=mode)
+    np.testing.assert_allclose(_single(pred, rows), tiny_model.clf.predict_proba(rows)[:, 1], atol=1e-5)
+
+
+@pytest.mark.parametrize("cls", [CompiledForestPredictor, NumpyForestPredictor])
+def test_tree_walks_match_onnxruntime_and_sklearn(tiny_model: TinyModel, cls) -> None:  # noqa: ANN001
+    rows = _rows(tiny_model)
+    forest = parse_forest(tiny_model.onnx_bytes)
+    pred = cls(forest)
+    ort_p = OrtPredictor(tiny_model.onnx_bytes, rows.shape[1]).predict_batch(rows)
+    got = _single(pred, rows)
+    assert np.abs(got - ort_p).max() <= 1e-6
+    assert np.abs(got - tiny_model.clf.predict_proba(rows)[:, 1]).max() <= 1e-6
+    probes = probe_inputs(forest)
+    assert np.abs(_single(pred, probes) - OrtPredictor(tiny_model.onnx_bytes, rows.shape[1]).predict_batch(probes)).max() <= 1e-6
+
+
+def test_auto_picks_compiled_for_a_tree_ensemble(tiny_model: TinyModel) -> None:
+    sel = select_predictor(tiny_model.onnx_bytes, len(_rows(tiny_model)[0]))
+    assert sel.predictor.name == "compiled"
+
+
+def _rewrite_modes(onnx_bytes: bytes, mode: bytes, swap: bool) -> bytes:
+    """The same trees with BRANCH_LEQ rewritten as ``mode`` (children swapped if ``swap``)."""
+    model = onnx.load_from_string(onnx_bytes)
+    node = next(n for n in model.graph.node if n.op_type == "TreeEnsembleClassifier")
+    a = {x.name: helper.get_attribute_value(x) for x in node.attribute}
+    modes = [mode if m == b"BRANCH_LEQ" else m for m in a["nodes_modes"]]
+    t, f = a["nodes_truenodeids"], a["nodes_falsenodeids"]
+    if swap:
+        t, f = f, t
+    for name, value in (("nodes_modes", modes), ("nodes_truenodeids", t), ("nodes_falsenodeids", f)):
+        attr = next(x for x in node.attribute if x.name == name)
+        attr.CopyFrom(helper.make_attribute(name, value))
+    return model.SerializeToString()
+
+
+@pytest.mark.parametrize(
+    ("mode", "swap", "same_as_leq"),
+    [(b"BRANCH_GT", True, True), (b"BRANCH_LT", False, False), (b"BRANCH_GTE", True, False)],
+)
+def test_other_split_modes_are_reproduced_exactly(tiny_model: TinyModel, mode: bytes, swap: bool, same_as_leq: bool) -> None:
+    other = _rewrite_modes(tiny_model.onnx_bytes, mode, swap)
+    rows = probe_inputs(parse_forest(tiny_model.onnx_bytes))
+    ref = OrtPredictor(other, rows.shape[1]).predict_batch(rows)
+    leq = OrtPredictor(tiny_model.onnx_bytes, rows.shape[1]).predict_batch(rows)
+    # the probes sit exactly on thresholds too, where < and <= part ways
+    assert (np.abs(ref - leq).max() < 1e-9) == same_as_leq
+    assert np.abs(_single(CompiledForestPredictor(parse_forest(other)), rows) - ref).max() <= 1e-6
+
+
+def test_a_model_that_is_not_a_tree_ensemble_falls_back_to_onnxruntime() -> None:
+    from sklearn.linear_model import LogisticRegression
+
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=(200, 4))
+    clf = LogisticRegression().fit(x, x[:, 0] > 0)
+    data = export_onnx(clf, 4)
+    sel = select_predictor(data, 4)
+    assert sel.predictor.name == "onnxruntime-run"
+    assert any("not used" in n for n in sel.notes)
+    sel.predictor.x[:] = x[0]
+    assert abs(sel.predictor.predict() - clf.predict_proba(x[:1])[0, 1]) < 1e-5
+    with pytest.raises(ModelError, match="runner.predictor=compiled"):
+        select_predictor(data, 4, "compiled")
+
+
+def test_wrong_feature_count_is_refused(tiny_model: TinyModel) -> None:
+    with pytest.raises(ModelError, match="expected"):
+        OrtPredictor(tiny_model.onnx_bytes, 3)

@@ -1,0 +1,278 @@
+"""The runner end to end on loopback: replay gives batch prediction's
+probabilities, a UDP stream comes back as OSC, bad packets are dropped and
+counted, and a silent sensor is reported lost within its timeout."""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+from typing import Any
+
+import numpy as np
+import pytest
+from pythonosc.osc_message import OscMessage
+
+from contactguard.decision import apply_hysteresis
+from contactguard.online import packet
+from contactguard.online.config import RunnerConfig, StreamConfig
+from contactguard.online.model import load_model
+from contactguard.online.runner import OscOut, Runner, build_detector, replay_trace
+from contactguard.online.sources import OscSource, ReplaySource, UdpSource
+from online.conftest import TinyModel, session
+
+PREFIX = "/contactguard"
+
+
+def _cfg(**kw: Any) -> RunnerConfig:
+    return RunnerConfig(model_uri="unused", **kw)
+
+
+class Receiver:
+    """An OSC receiver socket on loopback, read in a thread: (arrival ns, address, value)."""
+
+    def __init__(self) -> None:
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.05)
+        self.port = self.sock.getsockname()[1]
+        self.messages: list[tuple[int, str, Any]] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, daemon=True)
+        self._thread.start()
+
+    def _loop(self) -> None:
+        while not self._stop.is_set():
+            try:
+                data = self.sock.recv(1024)
+            except TimeoutError:
+                continue
+            msg = OscMessage(data)
+            self.messages.append((time.monotonic_ns(), msg.address, msg.params[0]))
+
+    def values(self, name: str) -> list[Any]:
+        return [v for _, a, v in self.messages if a == f"{PREFIX}/{name}"]
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(2)
+        self.sock.close()
+
+
+@pytest.fixture()
+def receiver() -> Any:
+    r = Receiver()
+    yield r
+    r.close()
+
+
+def test_replay_gives_the_probabilities_and_states_of_batch_prediction(tiny_model: TinyModel, receiver: Receiver) -> None:
+    s = session(seed=21, nan_rows=(5, 6, 300))
+    model = load_model(str(tiny_model.folder))
+    cfg = _cfg()
+    detector, _ = build_detector(model, cfg)
+    src = ReplaySource(s, speed=0)
+    runner = Runner(detector, src, OscOut("127.0.0.1", receiver.port), cfg, trace=True)
+    stats = runner.run(duration_s=20)
+    runner.out.close()
+    assert stats.ended == "end of stream"
+    t, p, state = runner.trace_arrays()
+    finite = s.fbg[tiny_model.channel_names].notna().all(axis=1).to_numpy()
+    assert stats.received == finite.sum() == len(p) and stats.dropped == {"non_finite": 3}
+    batch = tiny_model.batch_probabilities(s.fbg[tiny_model.channel_names].to_numpy()[finite])
+    assert np.abs(p - batch).max() <= 1e-6
+    np.testing.assert_array_equal(state, apply_hysteresis(batch, t, detector.thresholds))
+    assert 0 < state.sum() < len(state)  # the session does hold a collision to detect
+    # replay_trace (sonify, demo) is the same path
+    tr = replay_trace(detector, s)
+    np.testing.assert_array_equal(tr.p, p)
+
+
+def _start(runner: Runner, duration_s: float = 10.0) -> threading.Thread:
+    th = threading.Thread(target=runner.run, kwargs={"duration_s": duration_s}, daemon=True)
+    th.start()
+    assert runner.ready.wait(5)
+    return th
+
+
+def _wait_for(pred, timeout_s: float = 3.0) -> bool:  # noqa: ANN001
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if pred():
+            return True
+        time.sleep(0.005)
+    return False
+
+
+def test_udp_round_trip_with_every_kind_of_bad_packet(tiny_model: TinyModel, receiver: Receiver) -> None:
+    model = load_model(str(tiny_model.folder))
+    cfg = _cfg(sensor_timeout_s=0.5)
+    detector, _ = build_detector(model, cfg)
+    src = UdpSource("127.0.0.1", 0, len(tiny_model.channel_names))
+    runner = Runner(detector, src, OscOut("127.0.0.1", receiver.port, PREFIX), cfg)
+    th = _start(runner)
+    s = session(seed=5, duration_s=2.0)
+    raw = s.fbg[tiny_model.channel_names].to_numpy()
+    t = s.fbg["t_ns"].to_numpy()
+    good = [packet.encode(i, int(t[i]), raw[i], float64=True) for i in range(len(raw))]
+    bad = {
+        "short": good[0][:15],
+        "oversized": good[0] + b"\0" * 7,
+        "garbage": b"\x13\x37" * 40,
+        "bad_version": good[0][:4] + b"\x09" + good[0][5:],
+        "wrong_channels": packet.encode(0, 0, raw[0][:5]),
+        "non_finite": packet.encode(0, 0, np.full(9, np.nan)),
+    }
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    for i, g in enumerate(good):
+        tx.sendto(g, src.address)
+        if i % 40 == 0:
+            for b in bad.values():
+                tx.sendto(b, src.address)
+        if i % 20 == 0:
+            time.sleep(0.002)  # 2 cores shared: do not outrun the runner's thread
+    tx.close()
+    assert _wait_for(lambda: len(receiver.values("probability")) >= len(good))
+    runner.stop()
+    th.join(3)
+    runner.out.close()
+    src.close()
+    n_bad = len(range(0, len(good), 40))
+    assert runner.stats.dropped == {k: n_bad for k in bad}
+    assert runner.stats.received == len(good)
+    got = np.asarray(receiver.values("probability"))
+    # OSC floats are float32
+    np.testing.assert_allclose(got, tiny_model.batch_probabilities(raw), atol=1e-6)
+    # lost until the first sample, ok before its probability
+    names = [(a.rsplit("/", 1)[1], v) for _, a, v in receiver.messages if not a.endswith("heartbeat")]
+    assert names[0] == ("sensor", 0)
+    assert names.index(("sensor", 1)) < [n for n, _ in names].index("probability")
+    states = receiver.values("state")
+    assert 1 in states and states[0] == 0
+
+
+def test_heartbeat_ten_a_second_and_status_once_a_second_without_input(tiny_model: TinyModel, receiver: Receiver) -> None:
+    model = load_model(str(tiny_model.folder))
+    cfg = _cfg()
+    detector, _ = build_detector(model, cfg)
+    src = UdpSource("127.0.0.1", 0, 9)
+    runner = Runner(detector, src, OscOut("127.0.0.1", receiver.port), cfg)
+    runner.run(duration_s=1.25)
+    runner.out.close()
+    src.close()
+    time.sleep(0.05)
+    beats = receiver.values("heartbeat")
+    assert 12 <= len(beats) <= 14 and beats == list(range(len(beats)))
+    assert receiver.values("state") == [0, 0]  # at the start and after a second
+    assert set(receiver.values("sensor")) == {0} and len(receiver.values("sensor")) == 3
+    assert receiver.values("probability") == []
+
+
+def test_silent_sensor_is_reported_lost_within_its_timeout(tiny_model: TinyModel, receiver: Receiver) -> None:
+    model = load_model(str(tiny_model.folder))
+    cfg = _cfg(sensor_timeout_s=0.05)
+    detector, _ = build_detector(model, cfg)
+    src = UdpSource("127.0.0.1", 0, 9)
+    runner = Runner(detector, src, OscOut("127.0.0.1", receiver.port), cfg)
+    th = _start(runner)
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    values = session(seed=1, duration_s=1.0).fbg[tiny_model.channel_names].to_numpy()
+    lags = []
+    for burst in range(3):
+        for i in range(20):
+            tx.sendto(packet.encode(i, i, values[i]), src.address)
+            time.sleep(0.002)
+        last = time.monotonic_ns()
+        assert _wait_for(lambda: any(a.endswith("/sensor") and v == 0 and ts > last for ts, a, v in receiver.messages), 2.0)
+        lost_at = min(ts for ts, a, v in receiver.messages if a.endswith("/sensor") and v == 0 and ts > last)
+        lags.append((lost_at - last) / 1e9)
+    runner.stop()
+    th.join(3)
+    runner.out.close()
+    src.close()
+    tx.close()
+    assert runner.stats.sensor_lost_events == 3
+    # not before the timeout, and soon after it (slack for a loaded shared machine)
+    assert all(0.045 <= lag <= 0.05 + 0.25 for lag in lags), lags
+
+
+def test_allow_list_drops_other_senders(tiny_model: TinyModel) -> None:
+    src = UdpSource("127.0.0.1", 0, 9, allow_from=["127.0.0.2"])
+    v = np.full(9, 1550.0)
+    for host in ("127.0.0.1", "127.0.0.2"):
+        tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        tx.bind((host, 0))
+        tx.sendto(packet.encode(1, 1, v), src.address)
+        tx.close()
+    results = [src.receive(1.0) for _ in range(2)]
+    src.close()
+    assert sorted(results) == [0, 1]
+    assert src.drops == {"not_allowed": 1}
+
+
+def test_osc_source_takes_floats_and_drops_the_rest() -> None:
+    from pythonosc.osc_message_builder import OscMessageBuilder
+
+    def msg(address: str, values: list[Any]) -> bytes:
+        b = OscMessageBuilder(address)
+        for x in values:
+            b.add_arg(x)
+        return b.build().dgram
+
+    src = OscSource("127.0.0.1", 0, 3, address="/contactguard/fbg")
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    for d in (
+        msg("/contactguard/fbg", [1550.0, 1552.0, 1554.0]),
+        msg("/contactguard/other", [1.0, 2.0, 3.0]),
+        msg("/contactguard/fbg", [1.0, 2.0]),
+        msg("/contactguard/fbg", [1.0, float("nan"), 3.0]),
+        msg("/contactguard/fbg", [1.0, "x", 3.0]),
+        b"\x00garbage\xff" * 3,
+    ):
+        tx.sendto(d, src.address)
+    results = [src.receive(1.0) for _ in range(6)]
+    tx.close()
+    src.close()
+    assert results == [1, 0, 0, 0, 0, 0]
+    assert src.drops == {"wrong_address": 1, "wrong_channels": 1, "non_finite": 1, "bad_type": 1, "garbage": 1}
+
+
+def test_probability_sent_is_clamped_and_never_nan(receiver: Receiver) -> None:
+    out = OscOut("127.0.0.1", receiver.port)
+    for p in (float("nan"), -0.5, 1.7, 0.25):
+        out.probability(p)
+    out.close()
+    assert _wait_for(lambda: len(receiver.values("probability")) == 4)
+    assert receiver.values("probability") == [0.0, 0.0, 1.0, 0.25]
+
+
+def test_stream_config_refuses_a_bad_allow_list() -> None:
+    from pydantic import ValidationError
+
+    with pytest.raises(ValidationError):
+        StreamConfig(allow_from=["not-an-address"])
+
+
+def test_lsl_without_pylsl_says_how_to_install_it() -> None:
+    import importlib.util
+
+    from contactguard.errors import ContactguardError
+    from contactguard.online.sources import LslSource
+
+    if importlib.util.find_spec("pylsl") is not None:
+        pytest.skip("pylsl is installed here; the message is for machines without it")
+    with pytest.raises(ContactguardError, match=r"contactguard\[lsl\]"):
+        LslSource("contactguard-fbg", 9)
+
+
+def test_live_playback_without_an_audio_stack_says_what_to_do() -> None:
+    import importlib.util
+
+    from contactguard.errors import ContactguardError
+    from contactguard.online.config import SoundConfig
+    from contactguard.online.sound import LivePlayer
+
+    if importlib.util.find_spec("sounddevice") is not None:
+        pytest.skip("sounddevice is installed; whether a device exists depends on the machine")
+    with pytest.raises(ContactguardError, match="sounddevice"):
+        LivePlayer(SoundConfig()).open()
