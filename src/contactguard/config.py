@@ -15,16 +15,19 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import Field, ValidationError
 
 from contactguard import paths
+from contactguard.dataset.config import AlignConfig
 from contactguard.errors import ConfigError
-
-
-class Section(BaseModel):
-    """Base of every config section: unknown keys are errors, values are frozen."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
+from contactguard.evaluation.config import EvaluateConfig
+from contactguard.learners.config import ModelConfig
+from contactguard.online.config import RunnerConfig
+from contactguard.recordings.config import SourceConfig
+from contactguard.rig.config import SimConfig
+from contactguard.section import Section
+from contactguard.tuning.config import CVConfig, TuneConfig
+from contactguard.vision.config import VisionConfig
 
 
 class MlflowConfig(Section):
@@ -36,17 +39,6 @@ class MlflowConfig(Section):
         """``MLFLOW_TRACKING_URI`` wins over the configured one."""
         return os.environ.get("MLFLOW_TRACKING_URI") or self.tracking_uri
 
-
-# The section models are imported here, not above, so that each package's
-# config module can import Section from this one.
-from contactguard.dataset.config import AlignConfig  # noqa: E402
-from contactguard.evaluation.config import EvaluateConfig  # noqa: E402
-from contactguard.learners.config import ModelConfig  # noqa: E402
-from contactguard.online.config import RunnerConfig  # noqa: E402
-from contactguard.recordings.config import SourceConfig  # noqa: E402
-from contactguard.rig.config import SimConfig  # noqa: E402
-from contactguard.tuning.config import CVConfig, TuneConfig  # noqa: E402
-from contactguard.vision.config import VisionConfig  # noqa: E402
 
 
 class Params(Section):

@@ -1,11 +1,69 @@
-"""Time alignment of FBG samples with camera labels (config group ``align``)."""
+"""Time alignment of FBG samples with camera labels, and the per-sample
+features (config group ``align``)."""
 
 from __future__ import annotations
 
-from pydantic import Field
+from typing import Literal
 
-from contactguard.config import Section
+from pydantic import Field, model_validator
+
+from contactguard.section import Section
+
+
+class FeatureSpec(Section):
+    """Which features a sample's wavelengths become (``dataset.features``).
+
+    Stored in dataset.json and in every model's metadata, so the online runner
+    computes exactly what the model was trained on.
+    """
+
+    # the paper: the raw peak wavelengths, nm, one per channel
+    raw: bool = True
+    # per channel, 1e6 * (ln lambda - mean over the node's fibres of ln lambda):
+    # the node's bending strain (times 1 - p_e) plus a constant; temperature and
+    # axial strain, common to a node's fibres, cancel
+    differential: bool = False
+    # per node, the differential strain projected on x and y of the sensor's
+    # cross-section (fibres at fibre_angles_deg): the bending vector, ppm
+    bending: bool = False
+    # angle of each fibre about the CM's axis; empty: evenly spaced from 0
+    fibre_angles_deg: tuple[float, ...] = ()
+
+
+class OffsetConfig(Section):
+    """Camera clock offset (and drift) by cross-correlation of an image signal
+    (the CM's centroid) with an FBG signal (the bending)."""
+
+    estimate: bool = True
+    max_lag_s: float = Field(default=0.5, gt=0)
+    coarse_step_s: float = Field(default=0.005, gt=0)
+    fine_step_s: float = Field(default=0.0005, gt=0)
+    # the image signal is fitted by a polynomial of this degree in the FBG signal
+    poly_degree: int = Field(default=3, ge=1, le=7)
+    # below this correlation R of the fit the estimate is not trusted: fixed_offset_s is used
+    min_correlation: float = Field(default=0.8, ge=0, le=1)
+    # fit a linear drift from per-window lags
+    drift: bool = True
+    drift_windows: int = Field(default=4, ge=2)
+    # searched around the session's lag, per window
+    drift_search_s: float = Field(default=0.05, gt=0)
+    # a fitted drift beyond this is refused (the session's single lag is kept)
+    max_drift_ppm: float = Field(default=1000.0, gt=0)
+    # camera stamp minus scene time assumed when not estimated (or the estimate fails)
+    fixed_offset_s: float = 0.0
 
 
 class AlignConfig(Section):
+    # an FBG sample with no valid camera label this close is dropped (and counted)
     tolerance_s: float = Field(gt=0)
+    # "nearest": the frame closest in time (frames are instants; this halves the
+    # worst-case error); "backward": the latest frame at or before the sample
+    direction: Literal["nearest", "backward"] = "nearest"
+    offset: OffsetConfig = OffsetConfig()
+    features: FeatureSpec = FeatureSpec()
+
+    @model_validator(mode="after")
+    def _fine_below_coarse(self) -> AlignConfig:
+        if self.offset.fine_step_s > self.offset.coarse_step_s:
+            raise ValueError("align.offset.fine_step_s must not exceed align.offset.coarse_step_s")
+        return self

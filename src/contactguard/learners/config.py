@@ -6,7 +6,7 @@ from typing import Literal
 
 from pydantic import Field
 
-from contactguard.config import Section
+from contactguard.section import Section
 
 Library = Literal["sklearn_gbm", "sklearn_hist", "xgboost", "lightgbm"]
 

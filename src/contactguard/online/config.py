@@ -7,7 +7,7 @@ from typing import Literal
 
 from pydantic import Field, field_validator, model_validator
 
-from contactguard.config import Section
+from contactguard.section import Section
 
 DEFAULT_CHANNELS = [f"f{f}_n{n}" for f in range(3) for n in range(3)]
 

@@ -22,7 +22,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-import contactguard.config  # noqa: F401  (loads the config sections in config.py's order)
 from contactguard.io import atomic_path
 from contactguard.recordings.issues import Issue, IssueLog
 from contactguard.recordings.reading import ReadOptions, finish_session, settle_meta

@@ -31,7 +31,6 @@ from typing import Any
 
 import pandas as pd
 
-import contactguard.config  # noqa: F401  (loads the config sections in config.py's order)
 from contactguard.io import atomic_path
 from contactguard.recordings.config import TopicsConfig
 from contactguard.recordings.issues import Issue, IssueLog

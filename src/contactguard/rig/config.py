@@ -13,7 +13,7 @@ from typing import Literal
 
 from pydantic import Field, model_validator
 
-from contactguard.config import Section
+from contactguard.section import Section
 
 
 class RodConfig(Section):

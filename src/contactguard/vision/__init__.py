@@ -1,0 +1,2 @@
+"""Frame segmentation and collision labels (the ``label`` stage's library)."""
+

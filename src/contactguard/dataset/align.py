@@ -1,0 +1,242 @@
+"""Every FBG sample gets the camera label valid at its time.
+
+Per session: estimate the camera clock (``dataset.offset``), put the labels
+on the FBG clock, ``pandas.merge_asof`` them onto the samples within the
+tolerance, drop and count samples left without one, compute the features.
+The simulator's ground truth rides along as ``gt_contact`` (never a feature)
+and its camera clock only measures the estimate.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from contactguard.dataset.config import AlignConfig
+from contactguard.dataset.features import feature_names, make_transform
+from contactguard.dataset.offset import ClockEstimate, estimate_clock, fbg_bending_signal, image_signal
+from contactguard.errors import DatasetError
+
+ID_COLUMNS = ("session_id", "placement_id", "material", "role", "t_ns")
+LABEL_NEEDED = ("session_id", "frame_index", "t_ns", "collision", "valid", "cm_cx_px", "cm_cy_px")
+SESSION_NEEDED = ("session_id", "role", "material", "placement_id", "channel_names")
+
+
+@dataclass
+class SessionAlignment:
+    table: pd.DataFrame
+    report: dict[str, Any] = field(default_factory=dict)
+
+
+def require_columns(df: pd.DataFrame, needed: tuple[str, ...], source: str) -> None:
+    missing = [c for c in needed if c not in df.columns]
+    if missing:
+        raise DatasetError(f"{source}: lacks column(s) {', '.join(missing)}; see docs/architecture.md and re-run the stage that writes it")
+
+
+def channel_layout(sessions: pd.DataFrame, source: str = "sessions") -> list[str]:
+    """The one channel layout all sessions share (ingest guarantees it; checked again)."""
+    layouts = {}
+    for sid, text in zip(sessions["session_id"], sessions["channel_names"]):
+        try:
+            names = json.loads(text) if isinstance(text, str) else list(text)
+        except json.JSONDecodeError:
+            raise DatasetError(f"{source}: session {sid}: channel_names is not JSON text") from None
+        layouts[str(sid)] = [str(n) for n in names]
+    distinct = {tuple(v) for v in layouts.values()}
+    if len(distinct) != 1:
+        first = next(iter(layouts))
+        other = next(s for s, v in layouts.items() if v != layouts[first])
+        raise DatasetError(f"{source}: session {other} has channels {layouts[other]}, session {first} has {layouts[first]}; all sessions must share one layout")
+    return list(distinct.pop())
+
+
+def true_clock(meta_json: Any) -> dict[str, float] | None:
+    """The simulator's camera clock, for measurement only (None for real recordings)."""
+    try:
+        extra = json.loads(meta_json).get("extra", {}) if isinstance(meta_json, str) else {}
+    except (json.JSONDecodeError, AttributeError):
+        return None
+    clock = extra.get("camera_clock") if isinstance(extra, dict) else None
+    if isinstance(clock, dict) and "offset_ns" in clock:
+        return {"offset_ns": float(clock["offset_ns"]), "drift_ppm": float(clock.get("drift_ppm", 0.0))}
+    return None
+
+
+def align_session(
+    session: pd.Series,
+    fbg: pd.DataFrame,
+    labels: pd.DataFrame,
+    ground_truth: pd.DataFrame | None,
+    channel_names: list[str],
+    cfg: AlignConfig,
+) -> SessionAlignment:
+    """One session's labelled samples (columns of the dataset tables) and its report block."""
+    sid = str(session["session_id"])
+    fbg = fbg.sort_values("t_ns", kind="stable")
+    w = fbg[channel_names].to_numpy(np.float64)
+    t_fbg = fbg["t_ns"].to_numpy(np.int64)
+    valid = labels[labels["valid"].astype(bool)].sort_values("t_ns", kind="stable")
+
+    clock = _estimate(valid, t_fbg, w, channel_names, cfg)
+    right = pd.DataFrame(
+        {"t_label_ns": clock.corrected(valid["t_ns"].to_numpy(np.int64)), "label": valid["collision"].to_numpy(np.int8)}
+    ).sort_values("t_label_ns", kind="stable")
+    left = pd.DataFrame({"t_ns": t_fbg, "_row": np.arange(len(t_fbg))})
+    merged = pd.merge_asof(
+        left, right, left_on="t_ns", right_on="t_label_ns", direction=cfg.direction,
+        tolerance=int(round(cfg.tolerance_s * 1e9)),
+    )
+    has = merged["label"].notna().to_numpy()
+    rows = merged["_row"].to_numpy()[has]
+
+    feats = make_transform(cfg.features, channel_names)(w[rows]) if rows.size else np.empty((0, len(feature_names(cfg.features, channel_names))))
+    names = feature_names(cfg.features, channel_names)
+    table = pd.DataFrame(
+        {
+            "session_id": sid,
+            "placement_id": str(session["placement_id"]),
+            "material": str(session["material"]),
+            "role": str(session["role"]),
+            "t_ns": t_fbg[rows],
+        }
+    )
+    for j, name in enumerate(names):
+        table[name] = feats[:, j]
+    table["label"] = merged["label"].to_numpy()[has].astype(np.int8)
+    table["gt_contact"] = _gt_at(ground_truth, t_fbg[rows])
+
+    report: dict[str, Any] = {
+        "role": str(session["role"]),
+        "material": str(session["material"]),
+        "fbg_samples": int(len(t_fbg)),
+        "labelled_samples": int(rows.size),
+        "dropped_samples": int(len(t_fbg) - rows.size),
+        "labelled_fraction": rows.size / len(t_fbg) if len(t_fbg) else 0.0,
+        "samples_with_lost_peak": int((~np.isfinite(w[rows])).any(axis=1).sum()) if rows.size else 0,
+        "valid_frames": int(len(valid)),
+        "offset_estimate_ns": clock.offset_ns,
+        "drift_estimate_ppm": clock.drift_ppm,
+        "offset_method": clock.method,
+        "offset_correlation": clock.correlation,
+        "drift_windows_used": clock.windows_used,
+    }
+    truth = true_clock(session.get("meta_json"))
+    if truth is not None:
+        report["offset_true_ns"] = truth["offset_ns"]
+        report["drift_true_ppm"] = truth["drift_ppm"]
+        report["offset_error_ns"] = clock.offset_ns - truth["offset_ns"]
+    gt = table["gt_contact"].to_numpy()
+    if (gt >= 0).any():
+        # measurement only: the aligned labels against the simulator's truth
+        report["label_agreement_with_ground_truth"] = float(np.mean(table["label"].to_numpy()[gt >= 0] == gt[gt >= 0]))
+    return SessionAlignment(table, report)
+
+
+def _estimate(valid: pd.DataFrame, t_fbg: np.ndarray, w: np.ndarray, channel_names: list[str], cfg: AlignConfig) -> ClockEstimate:
+    # clear frames only: in a collision part of the CM may hide in the obstacle
+    valid = valid[valid["collision"] == 0]
+    keep_c, cam = image_signal(valid["cm_cx_px"].to_numpy(np.float64), valid["cm_cy_px"].to_numpy(np.float64))
+    keep_f, fbg = fbg_bending_signal(w, channel_names)
+    return estimate_clock(valid["t_ns"].to_numpy(np.int64)[keep_c], cam, t_fbg[keep_f], fbg, cfg.offset)
+
+
+def _gt_at(ground_truth: pd.DataFrame | None, t_ns: np.ndarray) -> np.ndarray:
+    """Ground-truth contact at each sample time (one GT row per FBG sample); -1 where none."""
+    if ground_truth is None or ground_truth.empty or t_ns.size == 0:
+        return np.full(t_ns.size, -1, np.int8)
+    gt = ground_truth.sort_values("t_ns")
+    g_t = gt["t_ns"].to_numpy(np.int64)
+    g_c = gt["contact"].to_numpy().astype(np.int8)
+    j = np.clip(np.searchsorted(g_t, t_ns), 0, g_t.size - 1)
+    exact = g_t[j] == t_ns
+    return np.where(exact, g_c[j], -1).astype(np.int8)
+
+
+def build_dataset(
+    sessions: pd.DataFrame,
+    fbg: pd.DataFrame,
+    labels: pd.DataFrame,
+    ground_truth: pd.DataFrame | None,
+    cfg: AlignConfig,
+    *,
+    progress: bool | None = None,
+) -> tuple[pd.DataFrame, pd.DataFrame, dict[str, Any], dict[str, Any]]:
+    """``(offline, unseen, dataset_json, report)`` from the ingest tables and the labels."""
+    import sys
+
+    from rich.progress import track
+
+    require_columns(sessions, SESSION_NEEDED, "sessions.parquet")
+    require_columns(labels, LABEL_NEEDED, "labels.parquet")
+    channel_names = channel_layout(sessions, "sessions.parquet")
+    require_columns(fbg, ("session_id", "t_ns", *channel_names), "fbg.parquet")
+    names = feature_names(cfg.features, channel_names)
+    fbg_by = dict(tuple(fbg.groupby("session_id", sort=False)))
+    lab_by = dict(tuple(labels.groupby("session_id", sort=False)))
+    gt_by = dict(tuple(ground_truth.groupby("session_id", sort=False))) if ground_truth is not None and len(ground_truth) else {}
+    empty_labels = labels.iloc[0:0]
+    show = sys.stderr.isatty() if progress is None else progress
+    tables: list[pd.DataFrame] = []
+    per_session: dict[str, Any] = {}
+    for _, session in track(list(sessions.iterrows()), description="aligning sessions", disable=not show):
+        sid = str(session["session_id"])
+        if session["role"] not in ("offline", "unseen"):
+            raise DatasetError(f"sessions.parquet: session {sid} has role {session['role']!r}; expected offline or unseen")
+        s_fbg = fbg_by.get(sid)
+        if s_fbg is None or s_fbg.empty:
+            per_session[sid] = {"role": str(session["role"]), "fbg_samples": 0, "labelled_samples": 0, "dropped_samples": 0, "labelled_fraction": 0.0}
+            continue
+        result = align_session(session, s_fbg, lab_by.get(sid, empty_labels), gt_by.get(sid), channel_names, cfg)
+        tables.append(result.table)
+        per_session[sid] = result.report
+    columns = [*ID_COLUMNS, *names, "label", "gt_contact"]
+    data = pd.concat(tables, ignore_index=True) if tables else pd.DataFrame(columns=columns)
+    data = data[columns]
+    offline = data[data["role"] == "offline"].reset_index(drop=True)
+    unseen = data[data["role"] == "unseen"].reset_index(drop=True)
+    if offline.empty:
+        raise DatasetError("align: no offline sample has a camera label; check the label stage's report and align.tolerance_s")
+    meta = {
+        "feature_columns": names,
+        "channel_names": channel_names,
+        "features": cfg.features.model_dump(mode="json"),
+        "label": "label",
+        "group": "placement_id",
+    }
+    return offline, unseen, meta, _summary(per_session)
+
+
+def _summary(per_session: dict[str, Any]) -> dict[str, Any]:
+    n = sum(r.get("fbg_samples", 0) for r in per_session.values())
+    kept = sum(r.get("labelled_samples", 0) for r in per_session.values())
+    errs = [abs(r["offset_error_ns"]) for r in per_session.values() if "offset_error_ns" in r]
+    est = [r["offset_estimate_ns"] for r in per_session.values() if "offset_estimate_ns" in r]
+    by_role: dict[str, dict[str, int]] = {}
+    for r in per_session.values():
+        role = by_role.setdefault(r.get("role", "?"), {"fbg_samples": 0, "labelled_samples": 0})
+        role["fbg_samples"] += r.get("fbg_samples", 0)
+        role["labelled_samples"] += r.get("labelled_samples", 0)
+    return {
+        "fbg_samples": n,
+        "labelled_samples": kept,
+        "dropped_samples": n - kept,
+        "labelled_fraction": kept / n if n else 0.0,
+        "labelled_fraction_by_role": {k: (v["labelled_samples"] / v["fbg_samples"] if v["fbg_samples"] else 0.0) for k, v in sorted(by_role.items())},
+        "offset_estimate_ns": {
+            "median": float(np.median(est)) if est else None,
+            "min": int(min(est)) if est else None,
+            "max": int(max(est)) if est else None,
+        },
+        "offset_abs_error_ns": {
+            "median": float(np.median(errs)) if errs else None,
+            "max": float(max(errs)) if errs else None,
+            "sessions": len(errs),
+        },
+        "offset_methods": sorted({r.get("offset_method", "none") for r in per_session.values()}),
+        "per_session": per_session,
+    }

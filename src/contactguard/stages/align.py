@@ -1,0 +1,93 @@
+"""``contactguard stage align``: FBG samples with their camera labels and features.
+
+Reads data/interim/{sessions,fbg,ground_truth}.parquet and
+data/labels/labels.parquet; writes data/processed/{offline,unseen}.parquet,
+data/processed/dataset.json and reports/align.json.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from contactguard import paths
+from contactguard.config import load_params
+from contactguard.errors import DatasetError, RecordingError
+from contactguard.io import atomic_path, write_json_atomically
+
+DATASET_JSON = paths.PROCESSED / "dataset.json"
+
+
+def _read(path: Path, what: str, columns: list[str] | None = None, required: bool = True) -> pd.DataFrame | None:
+    if not path.exists():
+        if required:
+            raise DatasetError(f"{path}: not found; run 'contactguard stage {what}' first")
+        return None
+    try:
+        return pd.read_parquet(path, columns=columns)
+    except Exception as err:  # pyarrow raises several types for a broken file
+        raise RecordingError(f"{path}: not a readable Parquet table ({err.__class__.__name__}); re-run '{what}'") from None
+
+
+def run(params: Any, *, progress: bool | None = None, log_mlflow: bool = True) -> dict[str, Any]:
+    from contactguard.dataset.align import build_dataset
+
+    cfg = params.align
+    sessions = _read(paths.SESSIONS, "ingest")
+    fbg = _read(paths.FBG, "ingest")
+    labels = _read(paths.LABELS, "label")
+    gt = _read(paths.GROUND_TRUTH, "ingest", ["session_id", "t_ns", "contact"], required=False)
+    assert sessions is not None and fbg is not None and labels is not None
+    offline, unseen, meta, report = build_dataset(sessions, fbg, labels, gt, cfg, progress=progress)
+
+    # the folder is one DVC output: write it whole, then swap it in
+    with atomic_path(paths.PROCESSED) as tmp:
+        tmp.mkdir(parents=True)
+        offline.to_parquet(tmp / paths.OFFLINE.name, index=False)
+        unseen.to_parquet(tmp / paths.UNSEEN.name, index=False)
+        write_json_atomically(meta, tmp / DATASET_JSON.name)
+    report = {
+        "offline_samples": int(len(offline)),
+        "unseen_samples": int(len(unseen)),
+        "offline_collision_fraction": float(offline["label"].mean()) if len(offline) else None,
+        "unseen_collision_fraction": float(unseen["label"].mean()) if len(unseen) else None,
+        "feature_columns": meta["feature_columns"],
+        **report,
+    }
+    write_json_atomically(report, paths.ALIGN_REPORT)
+    if log_mlflow:
+        _log(params, report)
+    return report
+
+
+def _log(params: Any, report: dict[str, Any]) -> None:
+    import mlflow
+
+    from contactguard.tracking.runs import stage_run
+
+    with stage_run(params.mlflow, "align", params={"align": params.align.model_dump(mode="json")}):
+        metrics = {
+            "labelled_fraction": report["labelled_fraction"],
+            "offline_samples": report["offline_samples"],
+            "unseen_samples": report["unseen_samples"],
+            "dropped_samples": report["dropped_samples"],
+        }
+        err = report["offset_abs_error_ns"]["max"]
+        if err is not None:
+            metrics["offset_abs_error_max_ms"] = err / 1e6
+        mlflow.log_metrics({k: float(v) for k, v in metrics.items()})
+        mlflow.log_artifact(str(paths.ALIGN_REPORT))
+
+
+def main() -> None:
+    report = run(load_params())
+    err = report["offset_abs_error_ns"]["max"]
+    shown = "n/a" if err is None else f"{err / 1e6:.2f} ms"
+    print(
+        f"aligned {report['labelled_samples']} of {report['fbg_samples']} samples "
+        f"({report['labelled_fraction']:.3f}); offline {report['offline_samples']}, unseen {report['unseen_samples']}; "
+        f"worst offset error {shown}; wrote {paths.PROCESSED}",
+        flush=True,
+    )
