@@ -1,0 +1,119 @@
+"""Register every evaluated model and decide the aliases.
+
+Every trained model becomes a version of one registered model, tagged with
+its cross-validated score and its unseen figures. The winner (best CV score)
+gets ``champion`` when it passes the gates, else ``candidate``; a failing
+winner never displaces the champion.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import re
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+import pandas as pd
+
+from contactguard.evaluation.report import Decision, LibraryResult
+from contactguard.tracking import registry
+from contactguard.tracking.runs import flatten, git_commit, stage_run
+
+if TYPE_CHECKING:
+    from mlflow import MlflowClient
+
+    from contactguard.config import MlflowConfig
+    from contactguard.evaluation.models import TrainedModel
+
+# the unseen figures every version carries as tags (overall, vision labels)
+TAGGED = (
+    "balanced_accuracy",
+    "accuracy",
+    "f1",
+    "roc_auc",
+    "pr_auc",
+    "brier",
+    "latency_median_ms",
+    "latency_p95_ms",
+    "missed_share",
+    "false_alarms_per_min",
+)
+
+
+def metric_key(key: str) -> str:
+    """A metric name MLflow accepts (obstacle kinds are user-named)."""
+    return re.sub(r"[^\w\-. /]", "_", key)
+
+
+def numeric_metrics(metrics: dict[str, Any]) -> dict[str, float]:
+    return {metric_key(k): float(v) for k, v in flatten(metrics).items() if isinstance(v, (int, float)) and np.isfinite(v)}
+
+
+def version_tags(r: LibraryResult, commit: str | None) -> dict[str, Any]:
+    overall = r.evaluation.metrics["overall"]
+    tags: dict[str, Any] = {
+        "cv_score": r.cv.mean,
+        "cv_select_by": r.cv.select_by,
+        "git_commit": commit or "unknown",
+        "fit_time_s": r.metadata.get("fit_time_s", "unknown"),
+        "thresholds": r.evaluation.thresholds.to_dict(),
+        "gates_passed": "true" if not r.failures else "false",
+        "gate_failures": "; ".join(r.failures) or "none",
+        "evaluated_at": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
+    }
+    for key in TAGGED:
+        if key in overall:
+            tags[f"unseen.{key}"] = overall[key]
+    for kind, block in r.evaluation.metrics["by_kind"].items():
+        if "balanced_accuracy" in block:
+            tags[metric_key(f"unseen.{kind}.balanced_accuracy")] = block["balanced_accuracy"]
+    return tags
+
+
+def register_results(
+    mlflow_cfg: MlflowConfig,
+    client: MlflowClient,
+    results: list[LibraryResult],
+    models: dict[str, TrainedModel],
+    unseen: pd.DataFrame,
+) -> None:
+    """One nested run per library (its unseen metrics, its logged model) and one
+    registry version; sets ``result.version``. Call inside the stage's run."""
+    import mlflow
+
+    commit = git_commit()
+    for r in results:
+        model = models[r.library]
+        example = unseen[model.feature_columns].head(5).to_numpy(dtype=np.float32)
+        with stage_run(mlflow_cfg, "evaluate", run_name=f"evaluate-{r.library}", nested=True, tags={"library": r.library}):
+            mlflow.log_metrics(numeric_metrics(r.evaluation.metrics) | {"cv_score": r.cv.mean})
+            reg = registry.register_trained(client, mlflow_cfg.registered_model, model, example, version_tags(r, commit))
+        r.version, r.reused = reg.version, reg.reused
+
+
+def decide(client: MlflowClient, name: str, results: list[LibraryResult], winner: str) -> Decision:
+    """Give the winner its alias and record why (see :mod:`contactguard.tracking.registry`)."""
+    w = next(r for r in results if r.library == winner)
+    assert w.version is not None, "register_results first"
+    if not w.failures:
+        promo = registry.promote(
+            client,
+            name,
+            w.version,
+            registry.CHAMPION,
+            reason=f"best cross-validated score ({w.cv.select_by} {w.cv.mean:.4f}) and passed every gate",
+            by="evaluate stage",
+        )
+        cleared = {}
+        held = registry.clear_alias(client, name, registry.CANDIDATE)
+        if held is not None:
+            cleared[registry.CANDIDATE] = held
+        return Decision(name, winner, w.version, registry.CHAMPION, [], w.version, winner, promo.previous, promo.changed, cleared)
+    registry.promote(
+        client, name, w.version, registry.CANDIDATE, reason="best CV score, failed a gate", by="evaluate stage"
+    )
+    champion = registry.alias_version(client, name, registry.CHAMPION)
+    library = None
+    if champion is not None:
+        library = (registry.get_version(client, name, champion).tags or {}).get("library")
+    return Decision(name, winner, w.version, registry.CANDIDATE, list(w.failures), champion, library, champion, False)

@@ -1,0 +1,337 @@
+"""reports/metrics.json (numbers only, for DVC), reports/promotion.json (the
+registry decision in words) and the model card."""
+
+from __future__ import annotations
+
+import datetime as dt
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import pandas as pd
+
+from contactguard.evaluation.config import EvaluateConfig
+from contactguard.evaluation.evaluate import ModelEvaluation
+from contactguard.evaluation.selection import CvScore
+
+
+@dataclass
+class LibraryResult:
+    """Everything the stage knows about one library after evaluation and registration."""
+
+    evaluation: ModelEvaluation
+    cv: CvScore
+    metadata: dict[str, Any]
+    failures: list[str]
+    version: str | None = None
+    reused: bool = False
+
+    @property
+    def library(self) -> str:
+        return self.evaluation.library
+
+
+@dataclass
+class Decision:
+    """What the stage did with the registry."""
+
+    registered_model: str
+    winner: str
+    winner_version: str | None
+    alias: str  # "champion" or "candidate"
+    failures: list[str]
+    champion_version: str | None  # after the decision
+    champion_library: str | None
+    previous_champion: str | None
+    changed: bool
+    cleared: dict[str, str] = field(default_factory=dict)  # alias -> version it no longer points at
+
+    @property
+    def message(self) -> str:
+        head = f"winner {self.winner} (version {self.winner_version})"
+        if self.alias == "champion":
+            if not self.changed:
+                return f"{head} passes every gate and already is champion"
+            before = f"version {self.previous_champion}" if self.previous_champion else "no champion"
+            return f"{head} passes every gate: champion now (was {before})"
+        kept = (
+            f"champion stays version {self.champion_version} ({self.champion_library})"
+            if self.champion_version
+            else "there is no champion"
+        )
+        return f"{head} is candidate, not champion: {'; '.join(self.failures)}; {kept}"
+
+
+def _clean(d: dict[str, Any]) -> dict[str, Any]:
+    """Drop non-finite numbers (JSON has no NaN) and empty sub-dicts."""
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            sub = _clean(v)
+            if sub:
+                out[k] = sub
+        elif isinstance(v, bool):
+            out[k] = int(v)
+        elif isinstance(v, (int, float)) and math.isfinite(v):
+            out[k] = v
+    return out
+
+
+def metrics_document(
+    results: list[LibraryResult], decision: Decision, label_quality: dict[str, dict] | None
+) -> dict[str, Any]:
+    """reports/metrics.json: per library (and per obstacle kind) figures, nested numbers only."""
+    doc: dict[str, Any] = {}
+    for r in results:
+        entry: dict[str, Any] = {
+            "cv_score": r.cv.mean,
+            "cv_std": r.cv.std if r.cv.std is not None else math.nan,
+            "fit_time_s": float(r.metadata.get("fit_time_s", math.nan)),
+            "thresholds": r.evaluation.thresholds.to_dict(),
+            "gates_passed": not r.failures,
+            "winner": r.library == decision.winner,
+            "champion": r.version is not None and r.version == decision.champion_version,
+            "version": int(r.version) if r.version else math.nan,
+        }
+        entry |= r.evaluation.metrics
+        doc[r.library] = entry
+    if label_quality is not None:
+        doc["vision_labels"] = label_quality
+    doc["registry"] = {
+        "champion_version": int(decision.champion_version) if decision.champion_version else math.nan,
+        "winner_version": int(decision.winner_version) if decision.winner_version else math.nan,
+        "winner_is_champion": decision.alias == "champion",
+    }
+    return _clean(doc)
+
+
+def promotion_document(decision: Decision, results: list[LibraryResult], cfg: EvaluateConfig) -> dict[str, Any]:
+    return {
+        "registered_model": decision.registered_model,
+        "winner": decision.winner,
+        "winner_version": decision.winner_version,
+        "select_by": results[0].cv.select_by if results else None,
+        "alias": decision.alias,
+        "gate_failures": decision.failures,
+        "champion": {"version": decision.champion_version, "library": decision.champion_library},
+        "previous_champion": decision.previous_champion,
+        "changed": decision.changed,
+        "cleared_aliases": decision.cleared,
+        "message": decision.message,
+        "versions": {r.library: r.version for r in results},
+        "failures_by_library": {r.library: r.failures for r in results},
+        "gates": cfg.gates.model_dump(),
+    }
+
+
+# ---------------------------------------------------------------- model card
+
+
+def _f(x: Any, fmt: str = ".3f") -> str:
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return "n/a"
+    return format(x, fmt)
+
+
+def _row(cells: list[str]) -> str:
+    return "| " + " | ".join(cells) + " |"
+
+
+def _table(header: list[str], rows: list[list[str]]) -> list[str]:
+    return [_row(header), _row(["---"] * len(header)), *(_row(r) for r in rows)]
+
+
+FIGURE_COLUMNS = [
+    ("balanced_accuracy", "bal. acc.", ".3f"),
+    ("accuracy", "acc.", ".3f"),
+    ("f1", "F1", ".3f"),
+    ("roc_auc", "ROC-AUC", ".3f"),
+    ("pr_auc", "PR-AUC", ".3f"),
+    ("brier", "Brier", ".3f"),
+    ("latency_median_ms", "latency med. (ms)", ".0f"),
+    ("latency_p95_ms", "latency p95 (ms)", ".0f"),
+    ("missed_share", "missed", ".1%"),
+    ("false_alarms_per_min", "false alarms/min", ".2f"),
+    ("n_events", "contacts", ".0f"),
+]
+
+
+def _figures_table(blocks: dict[str, dict[str, float]]) -> list[str]:
+    return _table(
+        ["", *(c[1] for c in FIGURE_COLUMNS)],
+        [[name, *(_f(b.get(k), fmt) for k, _, fmt in FIGURE_COLUMNS)] for name, b in blocks.items()],
+    )
+
+
+def _sessions_table(unseen: pd.DataFrame) -> list[str]:
+    rows = []
+    for kind, g in unseen.groupby("material", sort=True):
+        rows.append(
+            [
+                str(kind),
+                str(g["session_id"].nunique()),
+                str(g["placement_id"].nunique()) if "placement_id" in g else "n/a",
+                str(len(g)),
+                _f(float(g["label"].mean()), ".1%"),
+                "yes" if (g["gt_contact"] >= 0).any() else "no",
+            ]
+        )
+    return _table(["kind", "sessions", "placements", "samples", "collision share", "ground truth"], rows)
+
+
+def model_card(
+    result: LibraryResult,
+    results: list[LibraryResult],
+    decision: Decision,
+    cfg: EvaluateConfig,
+    unseen: pd.DataFrame,
+    dataset: dict[str, Any] | None,
+    label_quality: dict[str, dict] | None,
+    git_commit: str | None,
+) -> str:
+    """reports/model_card.md for the winner: data, sensor layout, params,
+    metrics, thresholds, the registry decision and the known limits."""
+    meta = result.metadata
+    ev = result.evaluation
+    overall = ev.metrics["overall"]
+    status = decision.alias if result.library == decision.winner else "not selected"
+    now = dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
+    channels = list(meta.get("channel_names") or (dataset or {}).get("channel_names") or [])
+    features = list(meta.get("feature_columns", []))
+    n_train = f"{meta['n_train']} samples, " if "n_train" in meta else ""
+    lines = [
+        f"# Model card: {decision.registered_model} version {result.version or 'unregistered'} ({result.library})",
+        "",
+        f"Status: **{status}**. {decision.message}.",
+        "",
+        f"Generated by the evaluate stage at {now} from git commit `{git_commit or 'unknown'}`; "
+        f"load it with `models:/{decision.registered_model}/{result.version}`"
+        + (f" or `models:/{decision.registered_model}@champion`." if status == "champion" else "."),
+        "",
+        "## Intended use",
+        "",
+        "Detects collisions of a cable-driven planar continuum manipulator with its surroundings from its "
+        "FBG strain readings alone (no kinematic model, no obstacle geometry), one sample at a time, for "
+        "sonified feedback to the operator. A warning aid, not a safety interlock.",
+        "",
+        "## Data",
+        "",
+        f"Trained on the offline sessions ({n_train}data hash `{meta.get('data_hash', 'unknown')}`), labels from the "
+        "overhead camera's connected-components algorithm. Evaluated on the unseen sessions below, which "
+        "were never used to choose the library, its parameters or its thresholds.",
+        "",
+        *_sessions_table(unseen),
+        "",
+        "## Sensor layout and features",
+        "",
+        f"{len(channels)} FBG channels: {', '.join(f'`{c}`' for c in channels) or 'n/a'} "
+        "(`f<fibre>_n<node>`). "
+        f"{len(features)} features per sample, computed from that sample's channels alone: "
+        f"{', '.join(f'`{c}`' for c in features)}.",
+        "",
+        "## Model",
+        "",
+        f"Library `{result.library}`, fit in {_f(meta.get('fit_time_s'), '.1f')} s. Parameters:",
+        "",
+        *_table(["parameter", "value"], [[str(k), f"`{v}`"] for k, v in sorted((meta.get("params") or {}).items())]),
+        "",
+        f"Cross-validated score ({result.cv.select_by}, the selection criterion): "
+        f"{_f(result.cv.mean, '.4f')} ± {_f(result.cv.std, '.4f')}.",
+    ]
+    chosen = result.cv.report.get("chosen", {})
+    other = {k: v for k, v in chosen.items() if k != result.cv.select_by and isinstance(v, dict) and "mean" in v}
+    for k, v in other.items():
+        lines.append(f"Also reported ({k}): {_f(v.get('mean'), '.4f')} ± {_f(v.get('std'), '.4f')}.")
+    th = ev.thresholds
+    lines += [
+        "",
+        "## Decision thresholds",
+        "",
+        f"Hysteresis (chosen in training from the out-of-fold validation ROC): alarm on at P >= {th.on:.3f}, "
+        f"off at P <= {th.off:.3f}, each state held at least {th.min_hold_s:.2f} s. Sample-level accuracy, "
+        f"balanced accuracy and F1 use P >= {cfg.sample_threshold:g}; event figures use the hysteresis.",
+        "",
+        "## Results on unseen sessions",
+        "",
+        "Against the vision labels (the paper's reference):",
+        "",
+        *_figures_table({"all": overall, **ev.metrics["by_kind"]}),
+        "",
+    ]
+    gt = ev.metrics.get("ground_truth")
+    if gt:
+        lines += ["Against the simulator's ground truth:", "", *_figures_table({"all": gt["overall"], **gt["by_kind"]}), ""]
+    lines += [
+        f"A contact is a run of collision labels (runs closer than {cfg.events.merge_gap_s:g} s merged, "
+        f"shorter than {cfg.events.min_duration_s:g} s ignored); it is detected when the alarm is on within "
+        f"{cfg.events.match_tolerance_s:g} s of it, latency counted from its first labelled sample (negative: "
+        "the alarm came before the camera saw the contact). False alarms are alarms that touch no contact, per "
+        "minute of labelled free motion.",
+        "",
+        "## Libraries compared",
+        "",
+        *_table(
+            ["library", "version", f"CV ({result.cv.select_by})", "bal. acc.", "latency p95 (ms)", "false alarms/min", "fit (s)", "gates"],
+            [
+                [
+                    r.library,
+                    str(r.version or "n/a"),
+                    _f(r.cv.mean, ".4f"),
+                    _f(r.evaluation.metrics["overall"].get("balanced_accuracy")),
+                    _f(r.evaluation.metrics["overall"].get("latency_p95_ms"), ".0f"),
+                    _f(r.evaluation.metrics["overall"].get("false_alarms_per_min"), ".2f"),
+                    _f(r.metadata.get("fit_time_s"), ".1f"),
+                    "pass" if not r.failures else "fail: " + "; ".join(r.failures),
+                ]
+                for r in results
+            ],
+        ),
+        "",
+        "## Gates",
+        "",
+        *_table(["gate", "value"], [[k, _f(v, "g") if v is not None else "off"] for k, v in cfg.gates.model_dump().items()]),
+        "",
+        "The winner is the library with the best cross-validated score; it becomes champion only if it passes "
+        "every gate on the unseen sessions, else candidate.",
+        "",
+    ]
+    if label_quality:
+        lq = label_quality["overall"]
+        lines += [
+            "## Vision labels against ground truth",
+            "",
+            f"Balanced accuracy {_f(lq.get('balanced_accuracy'))}; the camera label starts "
+            f"{_f(lq.get('latency_median_ms'), '.0f')} ms (median) after the true contact; it missed "
+            f"{_f(lq.get('missed_share'), '.1%')} of true contacts.",
+            "",
+        ]
+    lines += ["## Known limits", "", *(f"- {x}" for x in known_limits(result, cfg, label_quality)), ""]
+    return "\n".join(lines)
+
+
+def known_limits(result: LibraryResult, cfg: EvaluateConfig, label_quality: dict[str, dict] | None) -> list[str]:
+    """Fixed caveats of the method plus the weaknesses this evaluation measured."""
+    ev = result.evaluation
+    out = [
+        "The reference is the camera's label, which lags and sometimes misses the physical contact; "
+        "a detector can be right where the label is wrong.",
+        "Trained on the offline obstacle at a few placements; other stiffnesses, shapes and places are "
+        "covered only as far as the unseen sessions above show.",
+        "The CM bends in a plane; out-of-plane contact and other CMs or sensor layouts are untested.",
+        "Features are computed from one sample's channels alone: a contact that bends the CM into a shape "
+        "free motion also reaches cannot be told apart.",
+    ]
+    for kind, block in ev.metrics["by_kind"].items():
+        bacc = block.get("balanced_accuracy")
+        if bacc is not None and cfg.gates.min_balanced_accuracy is not None and bacc < cfg.gates.min_balanced_accuracy:
+            out.append(f"Weak on {kind}: balanced accuracy {bacc:.3f} (gate {cfg.gates.min_balanced_accuracy:g}).")
+        if block.get("missed_share", 0) > 0:
+            out.append(f"Missed {block['missed_share']:.0%} of {kind} contacts ({block['n_missed']:.0f} of {block['n_events']:.0f}).")
+    if result.failures:
+        out.append("Failed gates: " + "; ".join(result.failures) + ".")
+    if label_quality and label_quality["overall"].get("balanced_accuracy", 1.0) < 0.95:
+        out.append(
+            f"Vision labels agree with ground truth only to balanced accuracy "
+            f"{label_quality['overall']['balanced_accuracy']:.3f}: figures against them carry that error."
+        )
+    return out

@@ -1,0 +1,114 @@
+"""Which library wins, and whether it may ship.
+
+The winner is chosen on the cross-validated score from tuning alone
+(``reports/tune/<library>.json``: ``chosen[select_by]["mean"]``); the unseen
+sessions are never used to choose, only to gate: the winner becomes
+``champion`` only when its unseen figures pass every configured gate.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from contactguard.errors import ContactguardError
+from contactguard.evaluation.config import GatesConfig
+
+
+@dataclass(frozen=True)
+class CvScore:
+    library: str
+    select_by: str  # "grouped" or "kfold"
+    mean: float
+    std: float | None
+    report: dict[str, Any]
+
+
+def read_cv_score(path: str | Path, library: str) -> CvScore:
+    """The chosen configuration's cross-validated score from a tune report."""
+    p = Path(path)
+    if not p.exists():
+        raise ContactguardError(f"{p}: not found; tune {library} first ('dvc repro tune')")
+    try:
+        report = json.loads(p.read_text())
+    except json.JSONDecodeError as err:
+        raise ContactguardError(f"{p}: not valid JSON ({err.msg}, line {err.lineno}); rerun 'dvc repro tune'") from None
+    select_by = report.get("select_by")
+    chosen = report.get("chosen", {})
+    try:
+        entry = chosen[select_by]
+        mean = float(entry["mean"])
+    except (KeyError, TypeError, ValueError):
+        raise ContactguardError(
+            f"{p}: expected chosen[select_by]['mean'] with select_by at the top level (select_by={select_by!r}); rerun 'dvc repro tune'"
+        ) from None
+    if not math.isfinite(mean):
+        raise ContactguardError(f"{p}: chosen[{select_by!r}]['mean'] is {mean}; rerun 'dvc repro tune'")
+    std = entry.get("std")
+    return CvScore(library, str(select_by), mean, float(std) if std is not None else None, report)
+
+
+def choose_winner(scores: list[CvScore], fit_time_s: dict[str, float] | None = None) -> CvScore:
+    """Highest cross-validated mean; ties go to the smaller spread, then the
+    faster fit, then the order of ``model.libraries``."""
+    if not scores:
+        raise ContactguardError("no trained library to choose from; check model.libraries in conf/model")
+    kinds = {s.select_by for s in scores}
+    if len(kinds) > 1:
+        raise ContactguardError(
+            f"tune reports select by different scores ({sorted(kinds)}); rerun 'dvc repro tune' so all use cv.select_by"
+        )
+    fit = fit_time_s or {}
+    order = {s.library: i for i, s in enumerate(scores)}
+    return min(
+        scores,
+        key=lambda s: (
+            -round(s.mean, 12),
+            s.std if s.std is not None else math.inf,
+            fit.get(s.library, math.inf),
+            order[s.library],
+        ),
+    )
+
+
+def _fmt(x: float) -> str:
+    return f"{x:.3g}"
+
+
+def gate_failures(metrics: dict[str, Any], gates: GatesConfig) -> list[str]:
+    """Why a model may not be champion, one phrase per failed gate (empty: it passes).
+
+    ``metrics`` is one library's evaluation (``overall`` and ``by_kind``
+    against the vision labels). A gate whose figure could not be measured
+    fails: an unmeasured safety figure is not a passed one.
+    """
+    overall = metrics.get("overall", {})
+    out: list[str] = []
+
+    def at_least(value: float | None, bound: float | None, what: str) -> None:
+        if bound is None:
+            return
+        if value is None:
+            out.append(f"{what} could not be measured (gate >= {_fmt(bound)})")
+        elif value < bound:
+            out.append(f"{what} {_fmt(value)} < {_fmt(bound)}")
+
+    def at_most(value: float | None, bound: float | None, what: str) -> None:
+        if bound is None:
+            return
+        if value is None:
+            out.append(f"{what} could not be measured (gate <= {_fmt(bound)})")
+        elif value > bound:
+            out.append(f"{what} {_fmt(value)} > {_fmt(bound)}")
+
+    at_least(overall.get("balanced_accuracy"), gates.min_balanced_accuracy, "balanced accuracy")
+    at_most(overall.get("false_alarms_per_min"), gates.max_false_alarms_per_min, "false alarms per minute")
+    at_most(overall.get("missed_share"), gates.max_missed_share, "missed contact share")
+    at_most(overall.get("latency_p95_ms"), gates.max_latency_p95_ms, "p95 detection latency (ms)")
+    if gates.min_kind_balanced_accuracy is not None:
+        for kind, block in sorted(metrics.get("by_kind", {}).items()):
+            at_least(block.get("balanced_accuracy"), gates.min_kind_balanced_accuracy, f"balanced accuracy on {kind}")
+    return out

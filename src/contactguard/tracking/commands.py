@@ -1,0 +1,134 @@
+"""Registry commands: ``contactguard models`` (versions, aliases, history) and
+``contactguard promote VERSION`` (move an alias by hand, recorded)."""
+
+from __future__ import annotations
+
+import datetime as dt
+import getpass
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+
+from contactguard.errors import RegistryError
+
+
+def _client_and_name(name: str | None) -> tuple[Any, str, str]:
+    from contactguard.config import load_params
+    from contactguard.tracking import registry
+
+    mlflow_cfg = load_params().mlflow
+    uri = mlflow_cfg.resolved_tracking_uri()
+    if uri.startswith("sqlite:///"):
+        db = Path(uri.removeprefix("sqlite:///"))
+        if not db.exists():
+            raise RegistryError(f"no registry at {db} yet; run the pipeline ('make run' or 'dvc repro') to register models")
+    return registry.connect(uri), name or mlflow_cfg.registered_model, uri
+
+
+def _f(tags: dict[str, str], key: str, fmt: str) -> str:
+    try:
+        return format(float(tags[key]), fmt)
+    except (KeyError, ValueError):
+        return "-"
+
+
+def register(app: typer.Typer) -> None:
+    @app.command("models")
+    def models(
+        name: Annotated[str | None, typer.Option(help="registered model (default: mlflow.registered_model)")] = None,
+        show_history: Annotated[bool, typer.Option("--history", help="also list every promotion to champion")] = False,
+    ) -> None:
+        """List the registered versions, their scores and aliases."""
+        from rich import box
+        from rich.console import Console
+        from rich.table import Table
+
+        from contactguard.tracking import registry
+
+        client, name, uri = _client_and_name(name)
+        by_version: dict[str, list[str]] = {}
+        for alias, v in registry.aliases(client, name).items():
+            by_version.setdefault(v, []).append(alias)
+        table = Table(
+            title=f"{name} at {uri}",
+            title_justify="left",
+            box=box.SIMPLE_HEAD,
+            show_edge=False,
+            pad_edge=False,
+            padding=(0, 0),
+        )
+        for col, right in (
+            ("ver", True),
+            ("library", False),
+            ("CV", True),
+            ("bal.acc", True),
+            ("p95 ms", True),
+            ("FA/min", True),
+            ("gates", False),
+            ("aliases", False),
+            ("registered UTC", False),
+        ):
+            table.add_column(col, justify="right" if right else "left", no_wrap=True)
+        for mv in registry.list_versions(client, name):
+            tags = dict(mv.tags or {})
+            gates = {"true": "pass", "false": "fail"}.get(tags.get("gates_passed", ""), "-")
+            created = dt.datetime.fromtimestamp(mv.creation_timestamp / 1000, dt.UTC).strftime("%Y-%m-%d %H:%M")
+            table.add_row(
+                str(mv.version),
+                tags.get("library", "-"),
+                _f(tags, "cv_score", ".4f"),
+                _f(tags, "unseen.balanced_accuracy", ".3f"),
+                _f(tags, "unseen.latency_p95_ms", ".0f"),
+                _f(tags, "unseen.false_alarms_per_min", ".2f"),
+                gates,
+                ", ".join(sorted(by_version.get(str(mv.version), []))),
+                created,
+            )
+        console = Console()
+        console.print(table)
+        if show_history:
+            entries = registry.history(client, name)
+            if not entries:
+                console.print("no promotion to champion recorded yet", markup=False)
+            for e in entries:
+                before = f"version {e['previous']}" if e.get("previous") else "none"
+                console.print(
+                    f"{e['at']}  version {e['version']} ({e.get('library') or '?'}) champion, was {before}; "
+                    f"by {e['by']}: {e['reason']}",
+                    markup=False,
+                    highlight=False,
+                )
+            current = registry.alias_version(client, name, registry.CHAMPION)
+            if current is not None and (not entries or entries[-1]["version"] != current):
+                console.print(
+                    f"champion is version {current}, set outside contactguard (e.g. in the MLflow UI); "
+                    "no reason was recorded",
+                    markup=False,
+                )
+
+    @app.command("promote")
+    def promote(
+        version: Annotated[str, typer.Argument(help="the model version to promote ('contactguard models' lists them)")],
+        alias: Annotated[str, typer.Option(help="the alias to point at it")] = "champion",
+        reason: Annotated[str, typer.Option(help="why, recorded in the history")] = "promoted by hand",
+        force: Annotated[bool, typer.Option(help="promote to champion even though it failed the gates")] = False,
+        name: Annotated[str | None, typer.Option(help="registered model (default: mlflow.registered_model)")] = None,
+    ) -> None:
+        """Point an alias (default champion) at VERSION; the change and the previous champion are recorded."""
+        from contactguard.tracking import registry
+
+        client, name, _ = _client_and_name(name)
+        mv = registry.get_version(client, name, version)
+        tags = dict(mv.tags or {})
+        if alias == registry.CHAMPION and tags.get("gates_passed") == "false" and not force:
+            raise RegistryError(
+                f"version {mv.version} of {name!r} failed the gates ({tags.get('gate_failures', 'see its tags')}); "
+                "pass --force to make it champion anyway"
+            )
+        promo = registry.promote(client, name, mv.version, alias, reason=reason, by=f"manual ({getpass.getuser()})")
+        if not promo.changed:
+            typer.echo(f"version {promo.version} already is {alias} of {name}")
+            return
+        was = f"version {promo.previous}" if promo.previous else "unset"
+        typer.echo(f"{alias} of {name} is now version {promo.version} ({tags.get('library', '?')}); was {was}")

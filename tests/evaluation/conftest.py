@@ -1,0 +1,66 @@
+"""Fixtures for the evaluation tests: a temporary sqlite registry and a
+temporary project holding the synthetic world of :mod:`synthetic_world`."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+from synthetic_world import FEATURES, train_tiny_model, tune_report, unseen_sessions
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="session")
+def _migrated_db(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """One migrated MLflow sqlite database per test session; each test gets a copy."""
+    from mlflow import MlflowClient
+
+    db = tmp_path_factory.mktemp("mlflow-template") / "mlflow.db"
+    MlflowClient(tracking_uri=f"sqlite:///{db}").search_experiments()
+    return db
+
+
+@pytest.fixture()
+def registry_uri(_migrated_db: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> str:
+    """A fresh registry in ``tmp_path`` (the current directory for the test)."""
+    import mlflow
+
+    db = tmp_path / "mlflow.db"
+    shutil.copy(_migrated_db, db)
+    uri = f"sqlite:///{db}"
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
+    mlflow.set_tracking_uri(uri)
+    mlflow.set_registry_uri(uri)
+    return uri
+
+
+@pytest.fixture()
+def make_project(registry_uri: str, tmp_path: Path) -> Callable[..., Path]:
+    """A temporary project root holding conf/, params.yaml (with ``libraries``),
+    the unseen table, trained models and tune reports."""
+
+    def build(libraries: dict[str, dict], gates: dict | None = None) -> Path:
+        import yaml
+
+        shutil.copytree(ROOT / "conf", tmp_path / "conf", dirs_exist_ok=True)
+        params = yaml.safe_load((ROOT / "params.yaml").read_text())
+        params["model"]["libraries"] = list(libraries)
+        params["model"]["n_threads"] = 1
+        params["evaluate"]["gates"].update(gates or {})
+        (tmp_path / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+        processed = tmp_path / "data/processed"
+        processed.mkdir(parents=True, exist_ok=True)
+        unseen_sessions().to_parquet(processed / "unseen.parquet", index=False)
+        (processed / "dataset.json").write_text(json.dumps({"feature_columns": FEATURES, "channel_names": [], "label": "label"}))
+        for lib, spec in libraries.items():
+            train_tiny_model(tmp_path / "models", lib, seed=spec.get("seed", 0), noise_labels=spec.get("noise", False))
+            tune_report(tmp_path / "reports/tune" / f"{lib}.json", spec["cv"])
+        return tmp_path
+
+    return build

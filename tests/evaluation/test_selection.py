@@ -1,0 +1,85 @@
+"""The winner is chosen on cross-validation alone; the gates decide whether it
+may be champion, and say why not."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from contactguard.errors import ContactguardError
+from contactguard.evaluation.config import GatesConfig
+from contactguard.evaluation.selection import CvScore, choose_winner, gate_failures, read_cv_score
+
+GOOD = {
+    "overall": {"balanced_accuracy": 0.93, "false_alarms_per_min": 0.5, "missed_share": 0.05, "latency_p95_ms": 300.0},
+    "by_kind": {"abs": {"balanced_accuracy": 0.95}, "hand": {"balanced_accuracy": 0.7}},
+}
+
+
+def score(lib: str, mean: float, std: float | None = 0.01) -> CvScore:
+    return CvScore(lib, "grouped", mean, std, {})
+
+
+def test_a_good_model_passes_every_gate() -> None:
+    assert gate_failures(GOOD, GatesConfig()) == []
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "phrase"),
+    [
+        ("balanced_accuracy", 0.71, "balanced accuracy 0.71 < 0.8"),
+        ("false_alarms_per_min", 3.5, "false alarms per minute 3.5 > 2"),
+        ("missed_share", 0.5, "missed contact share 0.5 > 0.2"),
+        ("latency_p95_ms", 1500.0, "p95 detection latency (ms) 1.5e+03 > 1e+03"),
+    ],
+)
+def test_each_failed_gate_is_named_with_its_value_and_bound(key: str, value: float, phrase: str) -> None:
+    metrics = {"overall": GOOD["overall"] | {key: value}, "by_kind": {}}
+    assert gate_failures(metrics, GatesConfig()) == [phrase]
+
+
+def test_an_unmeasured_figure_fails_its_gate() -> None:
+    metrics = {"overall": {k: v for k, v in GOOD["overall"].items() if k != "latency_p95_ms"}, "by_kind": {}}
+    (failure,) = gate_failures(metrics, GatesConfig())
+    assert "could not be measured" in failure
+
+
+def test_a_gate_set_to_null_is_not_checked_and_the_kind_gate_names_the_kind() -> None:
+    metrics = {"overall": GOOD["overall"] | {"balanced_accuracy": 0.1}, "by_kind": GOOD["by_kind"]}
+    gates = GatesConfig(min_balanced_accuracy=None, min_kind_balanced_accuracy=0.8)
+    assert gate_failures(metrics, gates) == ["balanced accuracy on hand 0.7 < 0.8"]
+
+
+def test_winner_is_the_best_cv_score_ties_to_smaller_spread_then_faster_fit() -> None:
+    assert choose_winner([score("a", 0.90), score("b", 0.95), score("c", 0.93)]).library == "b"
+    assert choose_winner([score("a", 0.95, 0.02), score("b", 0.95, 0.01)]).library == "b"
+    tied = [score("a", 0.95), score("b", 0.95)]
+    assert choose_winner(tied, {"a": 10.0, "b": 2.0}).library == "b"
+    assert choose_winner(tied).library == "a"
+
+
+def test_reports_selecting_by_different_scores_are_refused() -> None:
+    with pytest.raises(ContactguardError, match="different scores"):
+        choose_winner([score("a", 0.9), CvScore("b", "kfold", 0.99, 0.0, {})])
+
+
+def test_tune_report_is_read_at_chosen_select_by_mean(tmp_path: Path) -> None:
+    p = tmp_path / "xgboost.json"
+    p.write_text(json.dumps({"select_by": "grouped", "chosen": {"grouped": {"mean": 0.91, "std": 0.02}, "kfold": {"mean": 0.99}}}))
+    s = read_cv_score(p, "xgboost")
+    assert (s.mean, s.std, s.select_by) == (0.91, 0.02, "grouped")
+
+
+@pytest.mark.parametrize(
+    ("content", "phrase"),
+    [(None, "not found; tune xgboost first"), ("{", "not valid JSON"), ('{"select_by": "grouped", "chosen": {}}', "chosen[select_by]")],
+)
+def test_a_bad_tune_report_is_one_line_naming_the_file(tmp_path: Path, content: str | None, phrase: str) -> None:
+    p = tmp_path / "xgboost.json"
+    if content is not None:
+        p.write_text(content)
+    with pytest.raises(ContactguardError) as err:
+        read_cv_score(p, "xgboost")
+    assert str(p) in str(err.value) and phrase in str(err.value) and "\n" not in str(err.value)

@@ -1,0 +1,112 @@
+"""The evaluate stage end to end on tiny real models and a temporary registry:
+figures, metrics.json, the winner's alias and why, the model card, and the
+commands a user runs afterwards."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from contactguard.cli import app
+from contactguard.errors import ContactguardError, RegistryError
+from contactguard.tracking import registry
+
+from synthetic_world import LAG_SAMPLES, RATE_HZ, tune_report
+
+NAME = "contactguard-collision"
+
+
+def run_stage() -> tuple[dict, dict]:
+    from contactguard.stages import evaluate
+
+    evaluate.main()
+    return json.loads(Path("reports/metrics.json").read_text()), json.loads(Path("reports/promotion.json").read_text())
+
+
+def test_winner_becomes_champion_a_failing_winner_only_candidate(
+    make_project: Callable[..., Path], registry_uri: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # given: a good model with the better CV score and a model trained on noise
+    root = make_project({"sklearn_gbm": {"cv": 0.90}, "sklearn_hist": {"cv": 0.80, "noise": True, "seed": 1}})
+
+    # when
+    metrics, promo = run_stage()
+
+    # then: every library evaluated overall, per kind, and against ground truth where recorded
+    good, noise = metrics["sklearn_gbm"], metrics["sklearn_hist"]
+    assert good["overall"]["balanced_accuracy"] > 0.9 and noise["overall"]["balanced_accuracy"] < 0.7
+    assert set(good["by_kind"]) == {"abs", "gelatin", "hand"}
+    assert set(good["ground_truth"]["by_kind"]) == {"abs", "gelatin"}  # the hand session has no truth
+    assert good["overall"]["n_events"] == 7 and good["overall"]["missed_share"] == 0.0
+    # the strain shows the contact before the lagging camera label does; the truth sees no lag
+    assert good["overall"]["latency_median_ms"] == pytest.approx(-LAG_SAMPLES / RATE_HZ * 1000)
+    assert good["ground_truth"]["overall"]["latency_median_ms"] == pytest.approx(0.0)
+    # the camera's known lag, measured against the truth
+    assert metrics["vision_labels"]["overall"]["latency_median_ms"] == pytest.approx(LAG_SAMPLES / RATE_HZ * 1000)
+    assert (good["winner"], good["champion"], good["gates_passed"], noise["gates_passed"]) == (1, 1, 1, 0)
+    assert promo["alias"] == "champion" and promo["winner"] == "sklearn_gbm"
+
+    client = registry.connect(registry_uri)
+    champion = registry.alias_version(client, NAME, "champion")
+    assert champion == str(good["version"]) == str(metrics["registry"]["champion_version"])
+    tags = client.get_model_version(NAME, champion).tags
+    assert tags["library"] == "sklearn_gbm" and float(tags["cv_score"]) == 0.90 and tags["gates_passed"] == "true"
+    assert client.get_model_version(NAME, str(noise["version"])).tags["gates_passed"] == "false"
+
+    figures = sorted(p.name for p in (root / "reports/figures/evaluate").iterdir())
+    assert figures == ["confusion.png", "per_kind.png", "roc.png", "timeline_sklearn_gbm.png", "timeline_sklearn_hist.png"]
+    roc = json.loads((root / "reports/plots/evaluate/roc/sklearn_gbm.json").read_text())
+    assert roc[0] == {"fpr": 0.0, "tpr": 0.0, "threshold": 1.0} and roc[-1]["tpr"] == 1.0
+    card = (root / "reports/model_card.md").read_text()
+    assert "Status: **champion**" in card and "alarm on at P >= 0.600" in card and "hand" in card
+
+    # when: tuning now claims the noise model is better
+    tune_report(root / "reports/tune/sklearn_hist.json", 0.99)
+    capsys.readouterr()
+    metrics2, promo2 = run_stage()
+
+    # then: it is only candidate, the stage says why, and the champion stays
+    said = capsys.readouterr().out
+    assert "is candidate, not champion: balanced accuracy" in said
+    assert f"champion stays version {champion} (sklearn_gbm)" in said
+    assert promo2["alias"] == "candidate" and promo2["gate_failures"][0].startswith("balanced accuracy")
+    assert registry.alias_version(client, NAME, "champion") == champion
+    assert registry.alias_version(client, NAME, "candidate") == str(metrics2["sklearn_hist"]["version"])
+    # the unchanged models were not registered again
+    assert metrics2["sklearn_gbm"]["version"] == good["version"] and len(registry.list_versions(client, NAME)) == 2
+    assert [e["version"] for e in registry.history(client, NAME)] == [champion]
+
+    # and a user sees it in the summary
+    cli = CliRunner()
+    out = cli.invoke(app, ["summary"])
+    assert out.exit_code == 0, out.output
+    assert "sklearn_gbm" in out.output and "champion" in out.output and "candidate" in out.output
+    assert "vision_labels" not in out.output
+
+    # the candidate cannot be made champion by hand without --force; with it, it is recorded
+    candidate = str(metrics2["sklearn_hist"]["version"])
+    refused = cli.invoke(app, ["promote", candidate])
+    assert isinstance(refused.exception, RegistryError) and "--force" in str(refused.exception)
+    done = cli.invoke(app, ["promote", candidate, "--force", "--reason", "operator's call"])
+    assert done.exit_code == 0 and f"now version {candidate}" in done.output and f"was version {champion}" in done.output
+    listing = cli.invoke(app, ["models", "--history"])
+    assert listing.exit_code == 0 and "operator's call" in listing.output
+
+
+def test_summary_before_the_pipeline_ran_is_one_line_saying_what_to_do(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    out = CliRunner().invoke(app, ["summary"])
+    assert isinstance(out.exception, ContactguardError)
+    message = str(out.exception)
+    assert "has not been run yet" in message and "make run" in message and "\n" not in message
+
+
+def test_models_without_a_registry_says_to_run_the_pipeline(make_project: Callable[..., Path], tmp_path: Path) -> None:
+    make_project({"sklearn_gbm": {"cv": 0.9}})
+    (tmp_path / "mlflow.db").unlink()
+    out = CliRunner().invoke(app, ["models"])
+    assert isinstance(out.exception, RegistryError) and "run the pipeline" in str(out.exception)
