@@ -2,3 +2,16 @@
 # A tiny dataset for smoke tests and trying things out.
 sim:
   placements: 2
+# tune and train: a tiny search on a few rows
+tune:
+  max_rows: 1500
+  stage1:
+    n_estimators: [20]
+    max_depth: [3]
+  stage2:
+    learning_rate: [0.2, 0.6]
+    max_features: [all, log2]
+    subsample: [1.0]
+  curves:
+    learning_rates: [1.0, 0.2]
+    subsamples: [1.0]

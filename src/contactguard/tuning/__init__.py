@@ -1,0 +1,1 @@
+"""Cross-validation and the paper's hyper-parameter search, local or on a Dask cluster."""

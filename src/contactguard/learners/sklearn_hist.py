@@ -1,0 +1,79 @@
+"""sklearn's HistGradientBoostingClassifier (binned, OpenMP threads).
+
+Knob mapping: ``n_estimators`` -> ``max_iter``; ``max_depth`` as given with
+``max_leaf_nodes = 2**max_depth`` (depth-wise trees as in sklearn's GBM);
+``max_features`` "log2" -> the per-split feature fraction; ``subsample`` ->
+none: HistGradientBoostingClassifier has no row bagging, so configurations
+that differ only in ``subsample`` are the same model here (the report says
+so). Early stopping is off so that every configuration runs its iterations.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from contactguard.learners import _skops
+from contactguard.learners.base import Learner, feature_fraction
+
+
+class SklearnHist(Learner):
+    library = "sklearn_hist"
+    native_file = "model.skops"
+
+    _model: Any = None
+
+    def native_params(self, n_features: int) -> dict[str, Any]:
+        k = self.knobs
+        return {
+            "max_iter": k.n_estimators,
+            "max_depth": k.max_depth,
+            "max_leaf_nodes": 2**k.max_depth,
+            "learning_rate": k.learning_rate,
+            "max_features": feature_fraction(k.max_features, n_features),
+            "early_stopping": False,
+            "random_state": self.seed,
+        }
+
+    def _threads(self) -> Any:
+        from threadpoolctl import threadpool_limits
+
+        return threadpool_limits(limits=self.n_threads, user_api="openmp")
+
+    def _fit(self, X: np.ndarray, y: np.ndarray) -> None:
+        from sklearn.ensemble import HistGradientBoostingClassifier
+
+        with self._threads():
+            self._model = HistGradientBoostingClassifier(**self.native_params(X.shape[1])).fit(X, y)
+
+    def _predict_proba(self, X: np.ndarray) -> np.ndarray:
+        with self._threads():
+            return self._model.predict_proba(X)[:, 1]
+
+    def _staged_predict_proba(self, X: np.ndarray) -> Iterator[np.ndarray]:
+        with self._threads():
+            stages = [p[:, 1] for p in self._model.staged_predict_proba(X)]
+        yield from stages
+
+    def _save(self, path: Path) -> None:
+        _skops.dump(self._model, path)
+
+    @classmethod
+    def _load(cls, path: Path) -> tuple[Any, int]:
+        model = _skops.load(path)
+        return model, int(model.n_features_in_)
+
+    def _set_native(self, model: Any, n_features: int) -> None:
+        self._model, self.n_features = model, n_features
+
+    @property
+    def native_model(self) -> Any:
+        return self._model
+
+    def _to_onnx(self, n_features: int) -> Any:
+        from contactguard.learners.onnx_export import sklearn_to_onnx
+
+        return sklearn_to_onnx(self._model, n_features)

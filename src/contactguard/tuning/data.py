@@ -1,0 +1,102 @@
+"""The offline dataset as the learners see it: X (float32), y, placement groups.
+
+Reads ``data/processed/offline.parquet`` and its ``dataset.json``; the feature
+columns come from ``dataset.json`` only, so ground truth (``gt_contact``) and
+clocks (``t_ns``) can never become features.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from contactguard.errors import DatasetError
+
+NEVER_FEATURES = ("gt_contact", "t_ns", "label", "session_id", "placement_id", "material", "role")
+DATASET_JSON = "dataset.json"
+
+
+@dataclass(frozen=True)
+class OfflineData:
+    X: np.ndarray  # float32 (n, F)
+    y: np.ndarray  # int32 (n,)
+    groups: np.ndarray  # placement per row (n,)
+    spec: dict[str, Any]  # dataset.json
+    data_hash: str  # sha256 of offline.parquet
+    path: Path
+
+    @property
+    def feature_columns(self) -> list[str]:
+        return list(self.spec["feature_columns"])
+
+    def subset(self, rows: np.ndarray) -> OfflineData:
+        return OfflineData(self.X[rows], self.y[rows], self.groups[rows], self.spec, self.data_hash, self.path)
+
+
+def file_sha256(path: str | Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def read_spec(path: str | Path) -> dict[str, Any]:
+    p = Path(path)
+    if not p.exists():
+        raise DatasetError(f"{p}: not found; run 'dvc repro align' to build the dataset")
+    try:
+        spec = json.loads(p.read_text())
+    except json.JSONDecodeError as err:
+        raise DatasetError(f"{p}: not valid JSON ({err.msg}, line {err.lineno}); rerun 'dvc repro align'") from None
+    features = spec.get("feature_columns")
+    if not isinstance(features, list) or not features:
+        raise DatasetError(f"{p}: expected a non-empty list 'feature_columns'")
+    forbidden = sorted(set(features) & set(NEVER_FEATURES))
+    if forbidden:
+        raise DatasetError(f"{p}: feature_columns include {forbidden}, which must never be features")
+    return spec  # type: ignore[no-any-return]
+
+
+def from_frame(df: pd.DataFrame, spec: dict[str, Any], source: str = "offline", data_hash: str = "") -> OfflineData:
+    features = list(spec["feature_columns"])
+    label = spec.get("label", "label")
+    group = spec.get("group", "placement_id")
+    missing = [c for c in [*features, label, group] if c not in df.columns]
+    if missing:
+        raise DatasetError(f"{source}: missing columns {missing}; rebuild the dataset ('dvc repro align')")
+    if df.empty:
+        raise DatasetError(f"{source}: no rows; the offline sessions produced no labelled samples")
+    X = np.ascontiguousarray(df[features].to_numpy(dtype=np.float32))
+    if not np.isfinite(X).all():
+        bad_row = int(np.argwhere(~np.isfinite(X))[0][0])
+        bad_col = features[int(np.argwhere(~np.isfinite(X))[0][1])]
+        raise DatasetError(f"{source}: non-finite feature {bad_col!r} at row {bad_row}; the dataset must drop or fill lost peaks")
+    y = df[label].to_numpy().astype(np.int32)
+    if set(np.unique(y).tolist()) - {0, 1}:
+        raise DatasetError(f"{source}: column {label!r} must hold 0/1")
+    return OfflineData(X, y, df[group].astype(str).to_numpy(), spec, data_hash, Path(source))
+
+
+def load_offline(parquet: str | Path, spec_path: str | Path | None = None) -> OfflineData:
+    p = Path(parquet)
+    if not p.exists():
+        raise DatasetError(f"{p}: not found; run 'dvc repro align' to build the dataset")
+    spec = read_spec(spec_path or p.parent / DATASET_JSON)
+    df = pd.read_parquet(p)
+    data = from_frame(df, spec, str(p), file_sha256(p))
+    return OfflineData(data.X, data.y, data.groups, spec, data.data_hash, p)
+
+
+def sample_rows(n_rows: int, max_rows: int | None, seed: int) -> np.ndarray:
+    """Sorted indices of a seeded random subset of at most ``max_rows`` rows."""
+    if max_rows is None or n_rows <= max_rows:
+        return np.arange(n_rows)
+    rng = np.random.default_rng(seed)
+    return np.sort(rng.choice(n_rows, size=max_rows, replace=False))

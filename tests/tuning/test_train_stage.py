@@ -1,0 +1,89 @@
+"""The train stage: models/<library>/ as the contract lays it out, an ONNX
+model that gives the native probabilities, thresholds from out-of-fold
+probabilities, and a stage that fails (naming the library, leaving nothing
+half-written) when the ONNX export is not faithful."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from contactguard import paths
+from contactguard.errors import ModelError
+from contactguard.learners import load_model
+from contactguard.learners.onnx_export import onnx_proba
+from contactguard.stages import train, tune
+
+from conftest import stage_params
+
+CONTRACT_KEYS = {
+    "library", "feature_columns", "channel_names", "features", "params", "data_hash", "fit_time_s",
+    "native_file", "onnx_file", "onnx_sha256", "thresholds", "cv",
+}
+
+
+def _tuned(library: str, offline) -> object:
+    p = stage_params(curves={"enabled": False, "learning_rates": [1.0], "subsamples": [1.0]})
+    tune.run(p, library, offline, log_mlflow=False)
+    return p
+
+
+def test_model_folder_follows_the_contract(project: Path, offline) -> None:
+    import onnx
+
+    p = _tuned("sklearn_hist", offline)
+    meta = train.run(p, "sklearn_hist", offline, log_mlflow=False)
+    d = paths.model_dir("sklearn_hist")
+    on_disk = json.loads((d / "metadata.json").read_text())
+    assert CONTRACT_KEYS <= on_disk.keys() and on_disk == json.loads(json.dumps(meta))
+    assert on_disk["feature_columns"] == offline.feature_columns
+    assert on_disk["data_hash"] == "synthetic" and on_disk["native_file"] == "model.skops"
+    assert hashlib.sha256((d / "model.onnx").read_bytes()).hexdigest() == on_disk["onnx_sha256"]
+    th = on_disk["thresholds"]
+    assert 0.05 <= th["off"] <= th["on"] <= 0.9 and th["min_hold_s"] >= 0
+    report = json.loads(paths.tune_report("sklearn_hist").read_text())
+    assert on_disk["params"] == report["chosen"]["params"]
+    assert on_disk["cv"]["score"] == report["chosen"]["grouped"]["mean"]
+
+    model = load_model(d)
+    onx = onnx.load(str(d / "model.onnx"))
+    np.testing.assert_allclose(onnx_proba(onx, offline.X), model.predict_proba(offline.X), atol=1e-5)
+
+
+def test_unfaithful_onnx_fails_the_stage_naming_the_library(project: Path, offline, monkeypatch: pytest.MonkeyPatch) -> None:
+    p = _tuned("lightgbm", offline)
+
+    def off_by_a_bit(model, X):
+        return onnx_proba(model, X) + 1e-4
+
+    monkeypatch.setattr(train, "onnx_proba", off_by_a_bit)
+    with pytest.raises(ModelError, match="lightgbm: ONNX probabilities differ"):
+        train.run(p, "lightgbm", offline, log_mlflow=False)
+    assert not paths.model_dir("lightgbm").exists()
+
+
+def test_train_needs_its_tune_report(project: Path, offline) -> None:
+    with pytest.raises(ModelError, match=r"reports/tune/xgboost.json: not found; run 'contactguard stage tune --library xgboost'"):
+        train.run(stage_params(), "xgboost", offline, log_mlflow=False)
+
+
+def test_train_logs_the_native_model_and_metadata_to_mlflow(project: Path, offline) -> None:
+    import mlflow
+
+    p = _tuned("xgboost", offline)
+    meta = train.run(p, "xgboost", offline, log_mlflow=True)
+    client = mlflow.tracking.MlflowClient()
+    exp = mlflow.get_experiment_by_name(p.mlflow.experiment)
+    (run,) = [r for r in client.search_runs([exp.experiment_id]) if r.info.run_name == "train-xgboost"]
+    assert run.data.metrics["onnx_max_abs_diff"] <= 1e-5
+    assert run.data.tags["onnx_sha256"] == meta["onnx_sha256"]
+    files = {a.path for a in client.list_artifacts(run.info.run_id, "model_dir")}
+    assert files == {"model_dir/metadata.json", "model_dir/model.ubj", "model_dir/model.onnx"}
+    (logged,) = mlflow.search_logged_models(experiment_ids=[exp.experiment_id], output_format="list")
+    pyfunc = mlflow.pyfunc.load_model(f"models:/{logged.model_id}")
+    assert pyfunc.metadata.signature is not None
+    np.testing.assert_allclose(np.asarray(pyfunc.predict(offline.X[:20])).ravel(), load_model(paths.model_dir("xgboost")).predict_proba(offline.X[:20]), atol=1e-6)
