@@ -6,10 +6,13 @@ stages:
     deps:
       - src/contactguard/rig
       - src/contactguard/recordings
+      - src/contactguard/stages/simulate.py
     params:
       - sim
     outs:
-      - data/raw/sim
+      # persist: a failed run leaves the last good output in place (writes are atomic)
+      - data/raw/sim:
+          persist: true
     metrics:
       - reports/simulate.json:
           cache: false
@@ -19,10 +22,12 @@ stages:
     deps:
       - ${source.path}
       - src/contactguard/recordings
+      - src/contactguard/stages/ingest.py
     params:
       - source
     outs:
-      - data/interim
+      - data/interim:
+          persist: true
     metrics:
       - reports/ingest.json:
           cache: false
@@ -32,12 +37,17 @@ stages:
     deps:
       - data/interim
       - src/contactguard/vision
+      - src/contactguard/stages/label.py
     params:
       - vision
     outs:
-      - data/labels
+      - data/labels:
+          persist: true
     metrics:
       - reports/label.json:
+          cache: false
+    plots:
+      - reports/figures/labels.png:
           cache: false
 
   align:
@@ -46,10 +56,12 @@ stages:
       - data/interim
       - data/labels
       - src/contactguard/dataset
+      - src/contactguard/stages/align.py
     params:
       - align
     outs:
-      - data/processed
+      - data/processed:
+          persist: true
     metrics:
       - reports/align.json:
           cache: false
@@ -60,8 +72,10 @@ stages:
     cmd: contactguard stage tune --library ${item.library}
     deps:
       - data/processed/offline.parquet
+      - data/processed/dataset.json
       - src/contactguard/learners
       - src/contactguard/tuning
+      - src/contactguard/stages/tune.py
     params:
       - seed
       - cv
@@ -70,6 +84,17 @@ stages:
     metrics:
       - reports/tune/${item.library}.json:
           cache: false
+    outs:
+      - reports/tune/${item.library}.md:
+          cache: false
+    plots:
+      - reports/plots/tune/${item.library}_learning_curves.csv:
+          cache: false
+          x: iteration
+          x_label: boosting iteration
+          y_label: held-out log-loss
+      - reports/plots/tune/${item.library}_learning_curves.png:
+          cache: false
 
   train:
     matrix:
@@ -77,13 +102,18 @@ stages:
     cmd: contactguard stage train --library ${item.library}
     deps:
       - data/processed/offline.parquet
+      - data/processed/dataset.json
       - reports/tune/${item.library}.json
       - src/contactguard/learners
+      - src/contactguard/tuning
+      - src/contactguard/stages/train.py
     params:
       - seed
+      - cv
       - model
     outs:
-      - models/${item.library}
+      - models/${item.library}:
+          persist: true
 
   evaluate:
     cmd: contactguard stage evaluate
@@ -92,9 +122,58 @@ stages:
       - models
       - reports/tune
       - src/contactguard/evaluation
+      - src/contactguard/decision.py
+      - src/contactguard/tracking/registry.py
     params:
       - evaluate
       - mlflow
+      - model.libraries
+    outs:
+      - reports/promotion.json:
+          cache: false
+      - reports/model_card.md:
+          cache: false
     metrics:
       - reports/metrics.json:
           cache: false
+    plots:
+      - reports/plots/evaluate/roc:
+          cache: false
+          template: simple
+          x: fpr
+          y: tpr
+          x_label: false positive rate
+          y_label: true positive rate
+      - reports/figures/evaluate
+
+# Learning curves like the paper's Fig. 3: held-out log-loss against boosting iteration
+# (`dvc plots show`). One per library; a library left out of model.libraries has none.
+plots:
+  - Learning curves sklearn_gbm:
+      template: linear
+      x: iteration
+      x_label: boosting iteration
+      y_label: held-out log-loss
+      y:
+        reports/plots/tune/sklearn_gbm_learning_curves.csv: [lr1_ss1, lr0.8_ss1, lr0.6_ss1, lr0.4_ss1, lr0.2_ss1, lr1_ss0.2, lr0.8_ss0.2, lr0.6_ss0.2, lr0.4_ss0.2, lr0.2_ss0.2]
+  - Learning curves sklearn_hist:
+      template: linear
+      x: iteration
+      x_label: boosting iteration
+      y_label: held-out log-loss
+      y:
+        reports/plots/tune/sklearn_hist_learning_curves.csv: [lr1_ss1, lr0.8_ss1, lr0.6_ss1, lr0.4_ss1, lr0.2_ss1, lr1_ss0.2, lr0.8_ss0.2, lr0.6_ss0.2, lr0.4_ss0.2, lr0.2_ss0.2]
+  - Learning curves xgboost:
+      template: linear
+      x: iteration
+      x_label: boosting iteration
+      y_label: held-out log-loss
+      y:
+        reports/plots/tune/xgboost_learning_curves.csv: [lr1_ss1, lr0.8_ss1, lr0.6_ss1, lr0.4_ss1, lr0.2_ss1, lr1_ss0.2, lr0.8_ss0.2, lr0.6_ss0.2, lr0.4_ss0.2, lr0.2_ss0.2]
+  - Learning curves lightgbm:
+      template: linear
+      x: iteration
+      x_label: boosting iteration
+      y_label: held-out log-loss
+      y:
+        reports/plots/tune/lightgbm_learning_curves.csv: [lr1_ss1, lr0.8_ss1, lr0.6_ss1, lr0.4_ss1, lr0.2_ss1, lr1_ss0.2, lr0.8_ss0.2, lr0.6_ss0.2, lr0.4_ss0.2, lr0.2_ss0.2]
