@@ -13,8 +13,15 @@ offset:                   # camera clock offset/drift by cross-correlation
   drift_search_s: 0.05
   max_drift_ppm: 1000.0
   fixed_offset_s: 0.0     # used when estimate is false or the signals do not correlate
-features:                 # per-sample features (dataset.features)
-  raw: true               # the paper's 9 wavelengths, nm
+features:                 # per-sample features (dataset.features); see docs/labels.md
+  # default: the scale-free bending profile, which generalises to new placements
+  # (leave-one-placement-out 0.93 vs 0.79 for the paper's raw wavelengths);
+  # the paper's features: raw true, shape false
+  raw: false              # the paper's 9 wavelengths, nm
   differential: false     # per channel, common-mode-free strain, ppm
   bending: false          # per node, bending vector x/y, ppm
+  shape: true             # per node, bending vector / profile norm, plus the norm (bend_norm_ppm)
+  shape_eps_ppm: 300.0    # keeps the profile finite near straight
   fibre_angles_deg: []    # empty: evenly spaced
+  reference_wavelength_nm: null  # per channel, nm; null: fitted from the offline sessions' start
+reference_window_s: 0.5   # that start: the CM straight and free (the rig moves from ~0.8 s)

@@ -13,6 +13,7 @@ import pytest
 from contactguard.config import load_params
 from contactguard.dataset.align import build_dataset
 from contactguard.dataset.config import AlignConfig
+from contactguard.dataset.features import feature_names
 from contactguard.errors import DatasetError
 from contactguard.vision import synthetic as sy
 from contactguard.vision.labels import label_frames
@@ -55,13 +56,18 @@ def test_samples_get_labels_on_the_fbg_clock(data, params) -> None:  # type: ign
     assert list(offline.columns) == ["session_id", "placement_id", "material", "role", "t_ns", *meta["feature_columns"], "label", "gt_contact"]
     assert set(offline["session_id"]) == {"off0"} and set(unseen["session_id"]) == {"uns0"}
     assert offline["label"].dtype == np.int8 and offline["gt_contact"].dtype == np.int8
+    channels = [f"f{f}_n{n}" for f in range(3) for n in range(3)]
+    # the configured spec, with the reference wavelength align fitted when it needs one
+    fitted = {**params.align.features.model_dump(mode="json"), "reference_wavelength_nm": meta["features"]["reference_wavelength_nm"]}
     assert meta == {
-        "feature_columns": meta["channel_names"],
-        "channel_names": [f"f{f}_n{n}" for f in range(3) for n in range(3)],
-        "features": params.align.features.model_dump(mode="json"),
+        "feature_columns": feature_names(params.align.features, channels),
+        "channel_names": channels,
+        "features": fitted,
         "label": "label",
         "group": "placement_id",
     }
+    if params.align.features.uses_log and params.align.features.reference_wavelength_nm is None:
+        assert report["reference_wavelength"]["source"] == "fitted" and len(fitted["reference_wavelength_nm"]) == 9
     both = pd.concat([offline, unseen])
     assert np.mean(both["label"] == both["gt_contact"]) >= 0.95
     assert report["labelled_fraction"] > 0.99

@@ -3,6 +3,9 @@
 Per session: estimate the camera clock (``dataset.offset``), put the labels
 on the FBG clock, ``pandas.merge_asof`` them onto the samples within the
 tolerance, drop and count samples left without one, compute the features.
+Features other than raw use a per-channel reference wavelength: given in
+config, or fitted here from the offline sessions' first seconds (never the
+unseen ones), and stored with the spec in dataset.json.
 The simulator's ground truth rides along as ``gt_contact`` (never a feature)
 and its camera clock only measures the estimate.
 """
@@ -16,7 +19,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from contactguard.dataset.config import AlignConfig
+from contactguard.dataset.config import AlignConfig, FeatureSpec
 from contactguard.dataset.features import feature_names, make_transform
 from contactguard.dataset.offset import ClockEstimate, estimate_clock, fbg_bending_signal, image_signal
 from contactguard.errors import DatasetError
@@ -30,6 +33,8 @@ SESSION_NEEDED = ("session_id", "role", "material", "placement_id", "channel_nam
 class SessionAlignment:
     table: pd.DataFrame
     report: dict[str, Any] = field(default_factory=dict)
+    # the labelled samples' wavelengths (n, C), in the table's row order
+    wavelength_nm: np.ndarray | None = None
 
 
 def require_columns(df: pd.DataFrame, needed: tuple[str, ...], source: str) -> None:
@@ -74,8 +79,14 @@ def align_session(
     ground_truth: pd.DataFrame | None,
     channel_names: list[str],
     cfg: AlignConfig,
+    *,
+    features: FeatureSpec | None = None,
 ) -> SessionAlignment:
-    """One session's labelled samples (columns of the dataset tables) and its report block."""
+    """One session's labelled samples (columns of the dataset tables) and its report block.
+
+    Features from ``features`` (default ``cfg.features``); ``build_dataset``
+    passes none and adds them with :func:`add_features` once the reference is fitted.
+    """
     sid = str(session["session_id"])
     fbg = fbg.sort_values("t_ns", kind="stable")
     w = fbg[channel_names].to_numpy(np.float64)
@@ -94,8 +105,6 @@ def align_session(
     has = merged["label"].notna().to_numpy()
     rows = merged["_row"].to_numpy()[has]
 
-    feats = make_transform(cfg.features, channel_names)(w[rows]) if rows.size else np.empty((0, len(feature_names(cfg.features, channel_names))))
-    names = feature_names(cfg.features, channel_names)
     table = pd.DataFrame(
         {
             "session_id": sid,
@@ -105,8 +114,6 @@ def align_session(
             "t_ns": t_fbg[rows],
         }
     )
-    for j, name in enumerate(names):
-        table[name] = feats[:, j]
     table["label"] = merged["label"].to_numpy()[has].astype(np.int8)
     table["gt_contact"] = _gt_at(ground_truth, t_fbg[rows])
 
@@ -134,7 +141,75 @@ def align_session(
     if (gt >= 0).any():
         # measurement only: the aligned labels against the simulator's truth
         report["label_agreement_with_ground_truth"] = float(np.mean(table["label"].to_numpy()[gt >= 0] == gt[gt >= 0]))
-    return SessionAlignment(table, report)
+    result = SessionAlignment(table, report, w[rows])
+    return add_features(result, features or cfg.features, channel_names)
+
+
+def add_features(result: SessionAlignment, spec: FeatureSpec, channel_names: list[str]) -> SessionAlignment:
+    """The session's table with the feature columns of ``spec`` (after the id columns)."""
+    names = feature_names(spec, channel_names)
+    w = result.wavelength_nm if result.wavelength_nm is not None else np.empty((0, len(channel_names)))
+    feats = make_transform(spec, channel_names)(w) if len(w) else np.empty((0, len(names)))
+    table = result.table.drop(columns=[c for c in result.table.columns if c in names])
+    at = len(ID_COLUMNS)
+    block = pd.DataFrame(feats, columns=names, index=table.index)
+    table = pd.concat([table.iloc[:, :at], block, table.iloc[:, at:]], axis=1)
+    return SessionAlignment(table, result.report, result.wavelength_nm)
+
+
+def fit_reference(
+    offline: dict[str, tuple[SessionAlignment, np.ndarray]], channel_names: list[str], window_s: float
+) -> tuple[tuple[float, ...], dict[str, Any]]:
+    """Per-channel unstrained wavelength: the median over each offline session's
+    first ``window_s`` seconds (from its first FBG sample), averaged over the sessions.
+
+    ``offline`` maps session id to its alignment and all its FBG ``t_ns``. The
+    window must be labelled and free of collision (the CM starts straight and
+    free): a session where it is not is refused, by name.
+    """
+    if not offline:
+        raise DatasetError("align: no offline session with FBG samples to fit features.reference_wavelength_nm from; give it in align.features")
+    medians = []
+    per_session: dict[str, Any] = {}
+    for sid, (result, t_all) in offline.items():
+        t0 = int(t_all.min())
+        end = t0 + int(round(window_s * 1e9))
+        n_window = int(np.count_nonzero(t_all < end))
+        t = result.table["t_ns"].to_numpy(np.int64)
+        inside = t < end
+        if n_window == 0 or inside.sum() < 0.5 * n_window:
+            raise DatasetError(
+                f"align: session {sid}: only {int(inside.sum())} of its {n_window} FBG samples in the first {window_s} s have a camera label; "
+                "the reference wavelength needs a labelled, collision-free start (give align.features.reference_wavelength_nm or change align.reference_window_s)"
+            )
+        labels = result.table["label"].to_numpy()[inside]
+        if labels.any():
+            first = (t[inside][labels > 0][0] - t0) / 1e9
+            raise DatasetError(
+                f"align: session {sid}: the camera sees a collision {first:.3f} s into the reference window of {window_s} s; "
+                "the reference wavelength needs a collision-free start (shorten align.reference_window_s or give align.features.reference_wavelength_nm)"
+            )
+        assert result.wavelength_nm is not None
+        w = result.wavelength_nm[inside]
+        with np.errstate(all="ignore"):
+            finite = np.isfinite(w).any(axis=0)
+        if not finite.all():
+            lost = [c for c, ok in zip(channel_names, finite) if not ok]
+            raise DatasetError(f"align: session {sid}: channel(s) {', '.join(lost)} lost their peak for the whole reference window of {window_s} s")
+        med = np.nanmedian(w, axis=0)
+        medians.append(med)
+        per_session[sid] = int(inside.sum())
+    stack = np.vstack(medians)
+    ref = stack.mean(axis=0)
+    info = {
+        "source": "fitted",
+        "window_s": window_s,
+        "sessions": per_session,  # session -> samples used
+        "wavelength_nm": dict(zip(channel_names, (float(v) for v in ref))),
+        # across the sessions: how much the start moved (temperature shows here as a common shift)
+        "spread_ppm": dict(zip(channel_names, (float(v) for v in 1e6 * (stack.max(axis=0) - stack.min(axis=0)) / ref))),
+    }
+    return tuple(float(v) for v in ref), info
 
 
 def _estimate(valid: pd.DataFrame, t_fbg: np.ndarray, w: np.ndarray, channel_names: list[str], cfg: AlignConfig) -> ClockEstimate:
@@ -175,13 +250,12 @@ def build_dataset(
     require_columns(labels, LABEL_NEEDED, "labels.parquet")
     channel_names = channel_layout(sessions, "sessions.parquet")
     require_columns(fbg, ("session_id", "t_ns", *channel_names), "fbg.parquet")
-    names = feature_names(cfg.features, channel_names)
     fbg_by = dict(tuple(fbg.groupby("session_id", sort=False)))
     lab_by = dict(tuple(labels.groupby("session_id", sort=False)))
     gt_by = dict(tuple(ground_truth.groupby("session_id", sort=False))) if ground_truth is not None and len(ground_truth) else {}
     empty_labels = labels.iloc[0:0]
     show = sys.stderr.isatty() if progress is None else progress
-    tables: list[pd.DataFrame] = []
+    results: dict[str, tuple[SessionAlignment, np.ndarray, str]] = {}
     per_session: dict[str, Any] = {}
     for _, session in track(list(sessions.iterrows()), description="aligning sessions", disable=not show):
         sid = str(session["session_id"])
@@ -191,9 +265,12 @@ def build_dataset(
         if s_fbg is None or s_fbg.empty:
             per_session[sid] = {"role": str(session["role"]), "fbg_samples": 0, "labelled_samples": 0, "dropped_samples": 0, "labelled_fraction": 0.0}
             continue
-        result = align_session(session, s_fbg, lab_by.get(sid, empty_labels), gt_by.get(sid), channel_names, cfg)
-        tables.append(result.table)
+        result = align_session(session, s_fbg, lab_by.get(sid, empty_labels), gt_by.get(sid), channel_names, cfg, features=FeatureSpec())
+        results[sid] = (result, s_fbg["t_ns"].to_numpy(np.int64), str(session["role"]))
         per_session[sid] = result.report
+    spec, reference = _fitted_spec(cfg, results, channel_names)
+    names = feature_names(spec, channel_names)
+    tables = [add_features(r, spec, channel_names).table for r, _, _ in results.values()]
     columns = [*ID_COLUMNS, *names, "label", "gt_contact"]
     data = pd.concat(tables, ignore_index=True) if tables else pd.DataFrame(columns=columns)
     data = data[columns]
@@ -204,11 +281,25 @@ def build_dataset(
     meta = {
         "feature_columns": names,
         "channel_names": channel_names,
-        "features": cfg.features.model_dump(mode="json"),
+        "features": spec.model_dump(mode="json"),
         "label": "label",
         "group": "placement_id",
     }
-    return offline, unseen, meta, _summary(per_session)
+    return offline, unseen, meta, {**_summary(per_session), "reference_wavelength": reference}
+
+
+def _fitted_spec(
+    cfg: AlignConfig, results: dict[str, tuple[SessionAlignment, np.ndarray, str]], channel_names: list[str]
+) -> tuple[FeatureSpec, dict[str, Any]]:
+    """The feature spec with its reference wavelength, and the report's block on it."""
+    spec = cfg.features
+    if not spec.uses_log:
+        return spec, {"source": "none"}
+    if spec.reference_wavelength_nm is not None:
+        return spec, {"source": "config", "wavelength_nm": dict(zip(channel_names, spec.reference_wavelength_nm))}
+    offline = {sid: (r, t) for sid, (r, t, role) in results.items() if role == "offline"}
+    ref, info = fit_reference(offline, channel_names, cfg.reference_window_s)
+    return spec.model_copy(update={"reference_wavelength_nm": ref}), info
 
 
 def _summary(per_session: dict[str, Any]) -> dict[str, Any]:

@@ -3,6 +3,7 @@ features (config group ``align``)."""
 
 from __future__ import annotations
 
+import math
 from typing import Literal
 
 from pydantic import Field, model_validator
@@ -26,8 +27,33 @@ class FeatureSpec(Section):
     # per node, the differential strain projected on x and y of the sensor's
     # cross-section (fibres at fibre_angles_deg): the bending vector, ppm
     bending: bool = False
+    # per node, the bending vector divided by the profile's norm
+    # N = sqrt(sum over nodes of bx^2 + by^2 + shape_eps_ppm^2), plus N itself
+    # (bend_norm_ppm): the shape of the curvature profile, which free bending
+    # keeps whatever the cable tension (it goes as 1/EI(s)) and a contact changes
+    shape: bool = False
+    # keeps the profile finite (and quiet) near straight, ppm
+    shape_eps_ppm: float = Field(default=300.0, gt=0)
     # angle of each fibre about the CM's axis; empty: evenly spaced from 0
     fibre_angles_deg: tuple[float, ...] = ()
+    # per channel, in channel order: the unstrained wavelength, nm. Set: the
+    # differential, bending and shape features use ln(lambda / lambda_ref), so a
+    # grating's own base wavelength (a static per-node offset) cancels. Unset:
+    # ln(lambda / 1550 nm). align fits it from the offline sessions' first
+    # align.reference_window_s seconds when a non-raw feature is asked for
+    reference_wavelength_nm: tuple[float, ...] | None = None
+
+    @model_validator(mode="after")
+    def _positive_reference(self) -> FeatureSpec:
+        ref = self.reference_wavelength_nm
+        if ref is not None and not all(math.isfinite(v) and v > 0 for v in ref):
+            raise ValueError("reference_wavelength_nm must be finite and positive, one per channel")
+        return self
+
+    @property
+    def uses_log(self) -> bool:
+        """Whether any feature is computed from ln(lambda / lambda_ref) (all but raw)."""
+        return self.differential or self.bending or self.shape
 
 
 class OffsetConfig(Section):
@@ -61,6 +87,11 @@ class AlignConfig(Section):
     direction: Literal["nearest", "backward"] = "nearest"
     offset: OffsetConfig = OffsetConfig()
     features: FeatureSpec = FeatureSpec()
+    # features.reference_wavelength_nm, when not given and a non-raw feature is
+    # asked for: per channel, the median over each offline session's first
+    # reference_window_s seconds (the CM straight and free; refused if labelled
+    # in collision), averaged over the offline sessions; never the unseen ones
+    reference_window_s: float = Field(default=0.5, gt=0)
 
     @model_validator(mode="after")
     def _fine_below_coarse(self) -> AlignConfig:

@@ -5,12 +5,15 @@ call :func:`make_transform`, so a model sees the same numbers in both. Pure
 numpy; the transform is a linear map of ``ln(wavelength)`` prepared once, so a
 single row costs a few microseconds.
 
-Channel names are ``f<fibre>_n<node>`` (docs/architecture.md); the differential
-and bending features group channels by node.
+Channel names are ``f<fibre>_n<node>`` (docs/architecture.md); the differential,
+bending and shape features group channels by node. With the spec's
+``reference_wavelength_nm`` they use ``ln(lambda / lambda_ref)`` per channel, so
+the gratings' own base wavelengths cancel (:func:`fit_reference` estimates it).
 """
 
 from __future__ import annotations
 
+import math
 import re
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
@@ -55,10 +58,12 @@ def _layout(channel_names: Sequence[str]) -> tuple[list[int], list[int], list[in
     return [f for f, _ in parsed], [n for _, n in parsed], nodes if fibres else []
 
 
-def _log_maps(spec: FeatureSpec, channel_names: Sequence[str]) -> tuple[np.ndarray | None, list[str]]:
-    """The (C, F) matrix that maps ``1e6 ln(wavelength)`` to the non-raw features, and their names."""
-    if not (spec.differential or spec.bending):
-        return None, []
+def _log_maps(spec: FeatureSpec, channel_names: Sequence[str]) -> tuple[np.ndarray | None, list[str], slice | None]:
+    """The (C, L) matrix that maps ``1e6 ln(wavelength / reference)`` to the linear
+    non-raw features, their names, and where the bending vector sits among its
+    columns (for the shape features; appended, unnamed, when bending is not asked for)."""
+    if not spec.uses_log:
+        return None, [], None
     fib, nod, nodes = _layout(channel_names)
     c = len(channel_names)
     diff = np.zeros((c, c))  # column j: channel j minus its node's mean
@@ -71,7 +76,8 @@ def _log_maps(spec: FeatureSpec, channel_names: Sequence[str]) -> tuple[np.ndarr
     if spec.differential:
         cols.append(diff)
         names += [f"{ch}_diff_ppm" for ch in channel_names]
-    if spec.bending:
+    bend_at = None
+    if spec.bending or spec.shape:
         n_fibres = max(fib) + 1
         angles = np.deg2rad(np.asarray(spec.fibre_angles_deg or [360.0 * k / n_fibres for k in range(n_fibres)], float))
         if angles.size < n_fibres:
@@ -83,33 +89,58 @@ def _log_maps(spec: FeatureSpec, channel_names: Sequence[str]) -> tuple[np.ndarr
                 # least-squares bending vector of the node's differential strains
                 bend[i, 2 * k] = 2.0 / len(members) * np.cos(angles[fib[i]])
                 bend[i, 2 * k + 1] = 2.0 / len(members) * np.sin(angles[fib[i]])
-            names += [f"n{n}_bend_x_ppm", f"n{n}_bend_y_ppm"]
+        first = sum(x.shape[1] for x in cols)
+        bend_at = slice(first, first + bend.shape[1])
+        if spec.bending:
+            names += [f"n{n}_bend_{a}_ppm" for n in nodes for a in "xy"]
         cols.append(diff @ bend)
-    return 1e6 * np.concatenate(cols, axis=1), names
+    return 1e6 * np.concatenate(cols, axis=1), names, bend_at
+
+
+def _shape_names(channel_names: Sequence[str]) -> list[str]:
+    nodes = sorted({n for _, n in (parse_channel(c) for c in channel_names)})
+    return [f"n{n}_shape_{a}" for n in nodes for a in "xy"] + ["bend_norm_ppm"]
 
 
 def feature_names(spec: FeatureSpec | Mapping[str, Any], channel_names: Sequence[str]) -> list[str]:
-    """Column names of the features, in the transform's order."""
+    """Column names of the features, in the transform's order: raw, differential, bending, shape."""
     s = as_spec(spec)
     raw = list(channel_names) if s.raw else []
-    return raw + _log_maps(s, channel_names)[1]
+    shape = _shape_names(channel_names) if s.shape else []
+    return raw + _log_maps(s, channel_names)[1] + shape
 
 
 def make_transform(spec: FeatureSpec | Mapping[str, Any], channel_names: Sequence[str]) -> Transform:
     """``f(wavelength_nm) -> features``: (n, C) or (C,) in, (n, F) float64 out.
 
-    A lost peak (NaN) gives NaN in the raw column and in every feature of its node.
+    A lost peak (NaN) gives NaN in its raw column and in every differential and
+    bending feature of its node; the shape features (and ``bend_norm_ppm``) of
+    every node are NaN when any node's bending is, since they share its norm.
     """
     s = as_spec(spec)
     names = list(channel_names)
     if not names:
         raise DatasetError("no FBG channels: the feature transform needs at least one")
-    if not (s.raw or s.differential or s.bending):
-        raise DatasetError("align.features selects no features: enable raw, differential or bending")
+    if not (s.raw or s.uses_log):
+        raise DatasetError("align.features selects no features: enable raw, differential, bending or shape")
     c = len(names)
-    m, _ = _log_maps(s, names)
+    m, linear_names, bend_at = _log_maps(s, names)
+    if s.reference_wavelength_nm is None:
+        inv_ref = np.full(c, _INV_REF_NM)
+    else:
+        if len(s.reference_wavelength_nm) != c:
+            raise DatasetError(
+                f"align.features.reference_wavelength_nm has {len(s.reference_wavelength_nm)} values for {c} channels {names}; give one per channel, in channel order"
+            )
+        inv_ref = 1.0 / np.asarray(s.reference_wavelength_nm, dtype=np.float64)
     depends = None if m is None else (m != 0).astype(np.float64)
+    # one more column, the sum of the logs: a lost peak (NaN) shows in it, so the
+    # common case needs no extra pass over the row
+    m1 = None if m is None else np.concatenate([m, np.ones((c, 1))], axis=1)
     raw = s.raw
+    n_linear = len(linear_names)  # public linear columns; the rest of m is the bending for shape only
+    shape = s.shape
+    eps2 = float(s.shape_eps_ppm) ** 2
 
     def transform(wavelength_nm: np.ndarray) -> np.ndarray:
         w = np.asarray(wavelength_nm, dtype=np.float64)
@@ -120,17 +151,24 @@ def make_transform(spec: FeatureSpec | Mapping[str, Any], channel_names: Sequenc
         if m is None:
             return w.copy()
         with np.errstate(invalid="ignore", divide="ignore"):
-            # relative to a fixed reference: the maps cancel it exactly (their
-            # columns sum to zero per node) and it keeps the differences exact
-            lw = np.log(w * _INV_REF_NM)
-        bad = ~np.isfinite(lw)
-        if bad.any():
-            lw = np.where(bad, 0.0, lw)
-            out = lw @ m
+            # relative to the reference: a grating's base wavelength cancels, and
+            # the logs stay small, so the differences keep their precision
+            lw = np.log(w * inv_ref)
+        out = lw @ m1
+        total = out[:, -1]
+        if not (math.isfinite(total[0]) if total.shape[0] == 1 else np.isfinite(total).all()):
+            bad = ~np.isfinite(lw)
+            out = np.where(bad, 0.0, lw) @ m
             out[(bad @ depends) > 0] = np.nan
-        else:
-            out = lw @ m
-        return np.concatenate([w, out], axis=1) if raw else out
+        parts = [w] if raw else []
+        if n_linear:
+            parts.append(out[:, :n_linear])
+        if shape:
+            b = out[:, bend_at]
+            norm = np.sqrt(np.einsum("ij,ij->i", b, b)[:, None] + eps2)
+            parts.append(b / norm)
+            parts.append(norm)
+        return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
 
     return transform
 

@@ -2,7 +2,10 @@
 
 Reads data/interim/{sessions,fbg,ground_truth}.parquet and
 data/labels/labels.parquet; writes data/processed/{offline,unseen}.parquet,
-data/processed/dataset.json and reports/align.json.
+data/processed/dataset.json and reports/align.json. dataset.json's
+"features" is the spec as fitted (with the reference wavelength align
+estimated from the offline sessions, when it needed one); train copies it into
+the model's metadata, so the runner computes the same numbers.
 """
 
 from __future__ import annotations
@@ -85,6 +88,9 @@ def main() -> None:
     report = run(load_params())
     err = report["offset_abs_error_ns"]["max"]
     shown = "n/a" if err is None else f"{err / 1e6:.2f} ms"
+    ref = report.get("reference_wavelength", {})
+    if ref.get("source") == "fitted":
+        print(f"reference wavelength fitted on {len(ref['sessions'])} offline session(s), first {ref['window_s']} s of each", flush=True)
     print(
         f"aligned {report['labelled_samples']} of {report['fbg_samples']} samples "
         f"({report['labelled_fraction']:.3f}); offline {report['offline_samples']}, unseen {report['unseen_samples']}; "
