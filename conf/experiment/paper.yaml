@@ -9,6 +9,7 @@ model:
 cv:
   k: 4
   shuffle: true
+  select_by: kfold   # the paper chose by shuffled k-fold; the default chooses by placement
 tune:
   max_rows: null
   stage1:
