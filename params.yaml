@@ -172,8 +172,9 @@ vision:
   dilate_px: 3
   connectivity: 8
   gap_ridge_px: 3
-  gap_ridge_grey: 8
+  gap_ridge_grey: 4
   gap_ridge_min_grey: 0
+  gap_smooth_sigma_px: 0.7
   base_px:
   - 160.0
   - 210.0

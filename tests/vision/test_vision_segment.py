@@ -127,3 +127,38 @@ def test_bright_objects_on_dark_background_work_the_same(cfg: VisionConfig) -> N
     for bend in (0.0, 1.3):
         grey = sy.draw(scene, bend, rng)
         assert dark.label(grey).collision == bright.label(255 - grey).collision == (bend > 1)
+
+
+def _gap_scene(gap_px: float, seed: int) -> np.ndarray:
+    """A straight CM (18 px) beside a 36 px block, ``gap_px`` apart, drawn 8x
+    finer and averaged down (a sub-pixel gap), blurred (sigma 1) and noisy (sigma 2)."""
+    import cv2
+
+    k = 8
+    img = np.full((240 * k, 320 * k), 205.0, np.float32)
+    img[210 * k :, 136 * k : 184 * k] = 45.0  # mount
+    img[105 * k : 210 * k, 151 * k : 169 * k] = 55.0  # CM, x 151..169
+    x0 = int(round((169 + gap_px) * k))
+    img[110 * k : 170 * k, x0 : x0 + 36 * k] = 51.0  # ABS block to its right
+    grey = cv2.resize(img, (320, 240), interpolation=cv2.INTER_AREA)
+    grey = cv2.GaussianBlur(grey, (0, 0), 1.0) + np.random.default_rng(seed).normal(0, 2, grey.shape).astype(np.float32)
+    return np.clip(grey, 0, 255).astype(np.uint8)
+
+
+def test_a_sub_pixel_gap_is_clear_and_a_touch_is_a_collision(cfg: VisionConfig) -> None:
+    # given a 0.7 px gap, which blur closes below any threshold
+    seg = Segmenter.from_config(cfg)
+    plain = Segmenter.from_config(cfg.model_copy(update={"gap_ridge_px": 0}))
+    unsmoothed = Segmenter.from_config(cfg.model_copy(update={"gap_smooth_sigma_px": 0.0}))
+    for seed in range(5):
+        gap = _gap_scene(0.7, seed)
+        # then the plain algorithm joins them, the ridge test on the smoothed image does not
+        assert plain.label(gap).collision
+        assert not seg.label(gap).collision, seed
+        # and touching is a collision either way
+        assert seg.label(_gap_scene(0.0, seed)).collision
+        assert seg.label(_gap_scene(-2.0, seed)).collision
+    # the smoothing is what lets the faint ridge through: unsmoothed, with the
+    # same ridge height, noise cuts the touching pair apart somewhere
+    touching = [unsmoothed.label(_gap_scene(0.0, s)).collision for s in range(5)]
+    assert not all(touching)

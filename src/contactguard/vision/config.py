@@ -34,6 +34,11 @@ class VisionConfig(Section):
     gap_ridge_px: int = Field(default=5, ge=0)
     gap_ridge_grey: int = Field(default=10, ge=0, le=255)
     gap_ridge_min_grey: int = Field(default=90, ge=0, le=255)
+    # The ridge test runs on the grey image smoothed by a Gaussian of this
+    # sigma (px): sensor noise (sigma ~2 grey levels, white) drops ~2.5x while
+    # a gap's ridge, already blurred by the lens (sigma ~1 px), loses ~20 %,
+    # so a fainter (narrower) gap is found. 0: on the grey image itself.
+    gap_smooth_sigma_px: float = Field(default=0.0, ge=0.0, le=3.0)
     # Pixel (x, y) where the CM leaves its mount, as measured in the image. The
     # CM's component is the largest component with a pixel within
     # `base_search_px` of it.

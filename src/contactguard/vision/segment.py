@@ -110,8 +110,11 @@ class Segmenter:
             # gap is still a bright ridge between two dark sides: the white
             # top-hat finds it; it is cut out (widened by a pixel so that no
             # diagonal step crosses it).
-            ridge = cv2.morphologyEx(grey, cv2.MORPH_TOPHAT, self.ridge_kernel)
-            cut = (ridge > cfg.gap_ridge_grey) & (grey > cfg.gap_ridge_min_grey)
+            # (on a lightly smoothed copy: the noise falls faster than the ridge)
+            sigma = cfg.gap_smooth_sigma_px
+            smooth = cv2.GaussianBlur(grey, (0, 0), sigma) if sigma > 0 else grey
+            ridge = cv2.morphologyEx(smooth, cv2.MORPH_TOPHAT, self.ridge_kernel)
+            cut = (ridge > cfg.gap_ridge_grey) & (smooth > cfg.gap_ridge_min_grey)
             mask[cv2.dilate(cut.view(np.uint8), _K3) > 0] = 0
         mask = cv2.erode(mask, self.erode_kernel)
         return cv2.dilate(mask, self.dilate_kernel)
