@@ -27,8 +27,20 @@ def test_committed_params_validate() -> None:
 
 
 @pytest.mark.parametrize("preset", sorted(p.stem for p in (ROOT / "conf/experiment").glob("*.yaml")))
-def test_every_experiment_preset_composes_and_validates(preset: str) -> None:
-    params_from_dict(compose([f"experiment={preset}"], conf_dir=ROOT / "conf"), preset)
+def test_every_experiment_preset_composes_validates_and_takes_effect(preset: str) -> None:
+    composed = compose([f"experiment={preset}"], conf_dir=ROOT / "conf")
+    params_from_dict(composed, preset)
+    wanted = yaml.safe_load((ROOT / "conf/experiment" / f"{preset}.yaml").read_text())
+
+    def leaves(d: dict, prefix: str = "") -> dict:
+        out = {}
+        for k, v in d.items():
+            out.update(leaves(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v})
+        return out
+
+    got = leaves(composed)
+    for key, value in leaves(wanted).items():
+        assert got[key] == value, f"experiment={preset}: {key} is {got[key]!r}, the preset says {value!r}"
 
 
 def test_override_reaches_the_typed_config() -> None:

@@ -15,31 +15,6 @@ from synthetic_world import FEATURES, train_tiny_model, tune_report, unseen_sess
 ROOT = Path(__file__).resolve().parents[2]
 
 
-@pytest.fixture(scope="session")
-def _migrated_db(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """One migrated MLflow sqlite database per test session; each test gets a copy."""
-    from mlflow import MlflowClient
-
-    db = tmp_path_factory.mktemp("mlflow-template") / "mlflow.db"
-    MlflowClient(tracking_uri=f"sqlite:///{db}").search_experiments()
-    return db
-
-
-@pytest.fixture()
-def registry_uri(_migrated_db: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> str:
-    """A fresh registry in ``tmp_path`` (the current directory for the test)."""
-    import mlflow
-
-    db = tmp_path / "mlflow.db"
-    shutil.copy(_migrated_db, db)
-    uri = f"sqlite:///{db}"
-    monkeypatch.chdir(tmp_path)
-    monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
-    mlflow.set_tracking_uri(uri)
-    mlflow.set_registry_uri(uri)
-    return uri
-
-
 @pytest.fixture()
 def make_project(registry_uri: str, tmp_path: Path) -> Callable[..., Path]:
     """A temporary project root holding conf/, params.yaml (with ``libraries``),
