@@ -61,6 +61,17 @@ def write_text_atomically(text: str, path: str | os.PathLike[str]) -> Path:
     return Path(path)
 
 
+def sha256_file(path: str | os.PathLike[str]) -> str:
+    """Hex sha256 of a file, read in 1 MiB blocks (data hashes, model hashes)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
 def _json_default(obj: Any) -> Any:
     # numpy scalars and paths show up in reports; everything else is a bug.
     import numpy as np

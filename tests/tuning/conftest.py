@@ -3,58 +3,16 @@ with the columns of data/processed/offline.parquet, and the stage params."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 import pytest
-import yaml
 
-from contactguard.config import MlflowConfig
-from contactguard.learners.config import ModelConfig
-from contactguard.tuning.config import CVConfig, TuneConfig
 from contactguard.tuning.data import OfflineData, from_frame
 from contactguard.tuning.synthetic import make_offline
 
-ROOT = Path(__file__).resolve().parents[2]
-
-
-@dataclass
-class StageParams:
-    seed: int
-    mlflow: MlflowConfig
-    cv: CVConfig
-    model: ModelConfig
-    tune: TuneConfig
-
-
-def tiny_tune(**overrides: Any) -> TuneConfig:
-    """conf/tune/default.yaml with a grid small enough for a unit test."""
-    base = yaml.safe_load((ROOT / "conf/tune/default.yaml").read_text())
-    base |= {
-        "max_rows": 900,
-        "stage1": {"n_estimators": [8, 16], "max_depth": [2]},
-        "stage2": {"learning_rate": [0.3, 1.0], "max_features": ["all", "log2"], "subsample": [1.0]},
-        "curves": {"enabled": True, "learning_rates": [1.0, 0.3], "subsamples": [1.0, 0.5]},
-    }
-    return TuneConfig.model_validate(base | overrides)
-
-
-def stage_params(libraries: list[str] | None = None, **tune_overrides: Any) -> StageParams:
-    cv = yaml.safe_load((ROOT / "conf/cv/default.yaml").read_text())
-    model = yaml.safe_load((ROOT / "conf/model/all.yaml").read_text())
-    if libraries:
-        model["libraries"] = libraries
-    # one thread per fit: tiny fits are slower with more, and the cores are shared
-    model["n_threads"] = 1
-    return StageParams(
-        seed=42,
-        mlflow=MlflowConfig(experiment="contactguard-test", registered_model="contactguard-test"),
-        cv=CVConfig.model_validate(cv),
-        model=ModelConfig.model_validate(model),
-        tune=tiny_tune(**tune_overrides),
-    )
+from tuning_support import ROOT, StageParams, stage_params, tiny_tune  # noqa: F401
 
 
 @pytest.fixture(scope="session")

@@ -17,7 +17,7 @@ from contactguard.learners import LIBRARIES, load_model
 from contactguard.stages import train, tune
 from contactguard.tuning.synthetic import make_offline
 
-from conftest import ROOT, stage_params
+from tuning_support import ROOT, stage_params
 
 pytestmark = pytest.mark.slow
 

@@ -18,7 +18,7 @@ from contactguard.learners import load_model
 from contactguard.learners.onnx_export import onnx_proba
 from contactguard.stages import train, tune
 
-from conftest import stage_params
+from tuning_support import stage_params
 
 CONTRACT_KEYS = {
     "library", "feature_columns", "channel_names", "features", "params", "data_hash", "fit_time_s",

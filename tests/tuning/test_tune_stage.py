@@ -15,7 +15,7 @@ from contactguard.errors import ConfigError, DatasetError
 from contactguard.stages import tune
 from contactguard.tuning.data import load_offline, read_spec
 
-from conftest import stage_params
+from tuning_support import stage_params
 
 
 def test_tune_report_has_the_contract_keys_and_both_cvs(project: Path, offline) -> None:

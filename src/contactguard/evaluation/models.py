@@ -3,7 +3,6 @@ metadata.json, see docs/architecture.md), run with onnxruntime."""
 
 from __future__ import annotations
 
-import hashlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -12,18 +11,11 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from contactguard.io import sha256_file as sha256_of
 from contactguard.decision import Thresholds
 from contactguard.errors import ModelError
 
 PROBABILITIES = "probabilities"  # the ONNX output: [N, 2], column 1 = collision
-
-
-def sha256_of(path: str | Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for chunk in iter(lambda: f.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def read_metadata(model_dir: str | Path) -> dict[str, Any]:

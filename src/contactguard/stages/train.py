@@ -11,7 +11,6 @@ XGBoost UBJ, LightGBM text), ``model.onnx`` (float32 "input" [N, F] ->
 
 from __future__ import annotations
 
-import hashlib
 import json
 import time
 from pathlib import Path
@@ -23,7 +22,7 @@ from contactguard import paths
 from contactguard.config import load_params
 from contactguard.decision import choose_thresholds
 from contactguard.errors import ModelError
-from contactguard.io import atomic_path, write_json_atomically
+from contactguard.io import atomic_path, sha256_file, write_json_atomically
 from contactguard.learners import METADATA_FILE, ONNX_FILE, build
 from contactguard.learners.base import Knobs, Learner
 from contactguard.learners.onnx_export import PARITY_ATOL, check_parity, onnx_proba
@@ -53,10 +52,6 @@ def out_of_fold_proba(library: str, knobs: Knobs, data: OfflineData, params: Sta
         learner = build(library, knobs, seed=params.seed, n_threads=params.model.n_threads)
         p[te] = learner.fit(data.X[tr], data.y[tr]).predict_proba(data.X[te])
     return p
-
-
-def _sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def fit_model(params: StageParams, library: str, data: OfflineData, report: dict[str, Any], target: Path) -> tuple[Learner, dict[str, Any]]:
@@ -94,7 +89,7 @@ def fit_model(params: StageParams, library: str, data: OfflineData, report: dict
             "fit_time_s": fit_time,
             "native_file": native.name,
             "onnx_file": ONNX_FILE,
-            "onnx_sha256": _sha256(tmp / ONNX_FILE),
+            "onnx_sha256": sha256_file(tmp / ONNX_FILE),
             "onnx_max_abs_diff": max_diff,
             "onnx_parity_atol": PARITY_ATOL,
             "thresholds": thresholds.to_dict(),

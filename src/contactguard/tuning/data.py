@@ -7,7 +7,6 @@ clocks (``t_ns``) can never become features.
 
 from __future__ import annotations
 
-import hashlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,6 +15,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from contactguard.io import sha256_file as file_sha256
 from contactguard.errors import DatasetError
 
 NEVER_FEATURES = ("gt_contact", "t_ns", "label", "session_id", "placement_id", "material", "role")
@@ -37,14 +37,6 @@ class OfflineData:
 
     def subset(self, rows: np.ndarray) -> OfflineData:
         return OfflineData(self.X[rows], self.y[rows], self.groups[rows], self.spec, self.data_hash, self.path)
-
-
-def file_sha256(path: str | Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def read_spec(path: str | Path) -> dict[str, Any]:
