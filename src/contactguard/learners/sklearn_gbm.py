@@ -3,16 +3,14 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from contactguard.learners import _skops
-from contactguard.learners.base import Learner
+from contactguard.learners._sklearn import SklearnLearner
 
 
-class SklearnGbm(Learner):
+class SklearnGbm(SklearnLearner):
     library = "sklearn_gbm"
     native_file = "model.skops"
 
@@ -40,23 +38,3 @@ class SklearnGbm(Learner):
     def _staged_predict_proba(self, X: np.ndarray) -> Iterator[np.ndarray]:
         for p in self._model.staged_predict_proba(X):
             yield p[:, 1]
-
-    def _save(self, path: Path) -> None:
-        _skops.dump(self._model, path)
-
-    @classmethod
-    def _load(cls, path: Path) -> tuple[Any, int]:
-        model = _skops.load(path)
-        return model, int(model.n_features_in_)
-
-    def _set_native(self, model: Any, n_features: int) -> None:
-        self._model, self.n_features = model, n_features
-
-    @property
-    def native_model(self) -> Any:
-        return self._model
-
-    def _to_onnx(self, n_features: int) -> Any:
-        from contactguard.learners.onnx_export import sklearn_to_onnx
-
-        return sklearn_to_onnx(self._model, n_features)

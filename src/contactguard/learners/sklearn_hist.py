@@ -11,16 +11,15 @@ so). Early stopping is off so that every configuration runs its iterations.
 from __future__ import annotations
 
 from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from contactguard.learners import _skops
-from contactguard.learners.base import Learner, feature_fraction
+from contactguard.learners._sklearn import SklearnLearner
+from contactguard.learners.base import feature_fraction
 
 
-class SklearnHist(Learner):
+class SklearnHist(SklearnLearner):
     library = "sklearn_hist"
     native_file = "model.skops"
 
@@ -57,23 +56,3 @@ class SklearnHist(Learner):
         with self._threads():
             stages = [p[:, 1] for p in self._model.staged_predict_proba(X)]
         yield from stages
-
-    def _save(self, path: Path) -> None:
-        _skops.dump(self._model, path)
-
-    @classmethod
-    def _load(cls, path: Path) -> tuple[Any, int]:
-        model = _skops.load(path)
-        return model, int(model.n_features_in_)
-
-    def _set_native(self, model: Any, n_features: int) -> None:
-        self._model, self.n_features = model, n_features
-
-    @property
-    def native_model(self) -> Any:
-        return self._model
-
-    def _to_onnx(self, n_features: int) -> Any:
-        from contactguard.learners.onnx_export import sklearn_to_onnx
-
-        return sklearn_to_onnx(self._model, n_features)
