@@ -58,14 +58,20 @@ def _per_row(fn: Any, rows: np.ndarray, setter: Any, n: int) -> dict[str, float]
 
 
 def candidates(clf: Any, onnx_bytes: bytes, x: np.ndarray, y: np.ndarray, n: int = 20000) -> dict[str, Any]:
-    from contactguard.online.predictor import CompiledForestPredictor, NumpyForestPredictor, OrtPredictor, parse_forest
+    from contactguard.online.predictor import (
+        CompiledForestPredictor,
+        CompleteForestPredictor,
+        NumpyForestPredictor,
+        OrtPredictor,
+        parse_forest,
+    )
 
     rows = x[np.random.default_rng(1).permutation(len(x))[:4000]]
     ref = OrtPredictor(onnx_bytes, x.shape[1]).predict_batch(rows)
     out: dict[str, Any] = {}
     forest = parse_forest(onnx_bytes)
     preds = [OrtPredictor(onnx_bytes, x.shape[1], m) for m in ("run", "ortvalue", "iobinding")]
-    preds += [NumpyForestPredictor(forest), CompiledForestPredictor(forest)]
+    preds += [NumpyForestPredictor(forest), CompiledForestPredictor(forest), CompleteForestPredictor(forest)]
     for p in preds:
         got = []
         for r in rows[:1000]:

@@ -12,6 +12,7 @@ from contactguard.dataset.features import make_transform
 from contactguard.errors import ModelError
 from contactguard.online.predictor import (
     CompiledForestPredictor,
+    CompleteForestPredictor,
     NumpyForestPredictor,
     OrtPredictor,
     parse_forest,
@@ -41,7 +42,7 @@ def test_onnxruntime_single_row_matches_sklearn(tiny_model: TinyModel, mode: str
     np.testing.assert_allclose(_single(pred, rows), tiny_model.clf.predict_proba(rows)[:, 1], atol=1e-5)
 
 
-@pytest.mark.parametrize("cls", [CompiledForestPredictor, NumpyForestPredictor])
+@pytest.mark.parametrize("cls", [CompiledForestPredictor, CompleteForestPredictor, NumpyForestPredictor])
 def test_tree_walks_match_onnxruntime_and_sklearn(tiny_model: TinyModel, cls) -> None:  # noqa: ANN001
     rows = _rows(tiny_model)
     forest = parse_forest(tiny_model.onnx_bytes)
@@ -54,9 +55,48 @@ def test_tree_walks_match_onnxruntime_and_sklearn(tiny_model: TinyModel, cls) ->
     assert np.abs(_single(pred, probes) - OrtPredictor(tiny_model.onnx_bytes, rows.shape[1]).predict_batch(probes)).max() <= 1e-6
 
 
-def test_auto_picks_compiled_for_a_tree_ensemble(tiny_model: TinyModel) -> None:
+def test_auto_picks_a_compiled_walk_for_a_tree_ensemble(tiny_model: TinyModel) -> None:
     sel = select_predictor(tiny_model.onnx_bytes, len(_rows(tiny_model)[0]))
-    assert sel.predictor.name == "compiled"
+    assert sel.predictor.name in ("compiled", "compiled-complete")
+    assert any("median" in n and "against" in n for n in sel.notes), sel.notes
+
+
+def test_uneven_trees_padded_to_complete_ones_give_the_same_sums() -> None:
+    """LightGBM grows leaf-wise: leaves sit at many depths. Padded into
+    complete trees, the walk must still reach the same leaf values, bit for
+    bit with the node walk, NaN and exact thresholds included."""
+    import lightgbm as lgb
+    import onnxmltools
+    from onnxmltools.convert.common.data_types import FloatTensorType
+
+    rng = np.random.default_rng(3)
+    x = rng.normal(size=(3000, 5)).astype(np.float32)
+    y = ((x[:, 0] + 0.5 * x[:, 1] ** 2 + 0.3 * rng.normal(size=3000)) > 0.4).astype(int)
+    booster = lgb.train(
+        {"objective": "binary", "num_leaves": 12, "max_depth": 6, "min_data_in_leaf": 5, "verbose": -1, "num_threads": 1, "deterministic": True},
+        lgb.Dataset(x, y), num_boost_round=40,
+    )
+    onx = onnxmltools.convert_lightgbm(booster, initial_types=[("input", FloatTensorType([None, 5]))], zipmap=False)
+    data = onx.SerializeToString()
+    forest = parse_forest(data)
+    inner = forest.nodes["feature"] >= 0
+    leaf_depths = set()
+    for root in forest.roots.tolist():  # the trees really are uneven
+        stack = [(root, 0)]
+        while stack:
+            node, d = stack.pop()
+            if not inner[node]:
+                leaf_depths.add(d)
+            else:
+                stack += [(int(forest.nodes["true_child"][node]), d + 1), (int(forest.nodes["false_child"][node]), d + 1)]
+    assert len(leaf_depths) >= 3, leaf_depths
+    rows = np.vstack([probe_inputs(forest), x[:300], np.full((1, 5), np.nan, dtype=np.float32)])
+    complete, nodes = CompleteForestPredictor(forest), CompiledForestPredictor(forest)
+    got = _single(complete, rows)
+    assert np.array_equal(got, _single(nodes, rows))
+    ref = OrtPredictor(data, 5).predict_batch(rows[:-1])
+    assert np.abs(got[:-1] - ref).max() <= 1e-6
+    assert np.abs(got[len(rows) - 301:-1] - booster.predict(x[:300])).max() <= 1e-5
 
 
 def _rewrite_modes(onnx_bytes: bytes, mode: bytes, swap: bool) -> bytes:
@@ -107,3 +147,33 @@ def test_a_model_that_is_not_a_tree_ensemble_falls_back_to_onnxruntime() -> None
 def test_wrong_feature_count_is_refused(tiny_model: TinyModel) -> None:
     with pytest.raises(ModelError, match="expected"):
         OrtPredictor(tiny_model.onnx_bytes, 3)
+
+
+def _lightgbm_onnx(scale: float | None = None) -> tuple[bytes, np.ndarray]:
+    import lightgbm as lgb
+    import onnxmltools
+    from onnx import numpy_helper
+    from onnxmltools.convert.common.data_types import FloatTensorType
+
+    rng = np.random.default_rng(5)
+    x = rng.normal(size=(800, 3)).astype(np.float32)
+    y = (x[:, 0] + 0.3 * rng.normal(size=800) > 0).astype(int)
+    booster = lgb.train({"objective": "binary", "num_leaves": 6, "verbose": -1, "num_threads": 1}, lgb.Dataset(x, y), num_boost_round=10)
+    onx = onnxmltools.convert_lightgbm(booster, initial_types=[("input", FloatTensorType([None, 3]))], zipmap=False)
+    if scale is not None:  # the probabilities' "multiply by one" made a real scaling
+        for t in onx.graph.initializer:
+            if numpy_helper.to_array(t).size == 1:
+                t.CopyFrom(numpy_helper.from_array(np.full(numpy_helper.to_array(t).shape, scale, dtype=np.float32), t.name))
+    return onx.SerializeToString(), x
+
+
+def test_lightgbm_graphs_get_the_compiled_walk_unless_the_output_is_altered() -> None:
+    data, x = _lightgbm_onnx()
+    sel = select_predictor(data, 3)
+    assert sel.predictor.name.startswith("compiled"), sel.notes
+    ref = OrtPredictor(data, 3).predict_batch(x[:50])
+    assert np.abs(_single(sel.predictor, x[:50]) - ref).max() <= 1e-6
+    scaled, _ = _lightgbm_onnx(scale=0.5)
+    sel = select_predictor(scaled, 3)
+    assert sel.predictor.name == "onnxruntime-run"
+    assert any("passed through unchanged" in n for n in sel.notes), sel.notes

@@ -7,15 +7,20 @@ sample's features into it, call ``predict()``, get the collision probability
 ``OrtPredictor``
     ONNX Runtime, one thread, preallocated input (the reference).
 ``CompiledForestPredictor``
-    the ONNX tree ensemble walked by a 20-line C function compiled with the
-    system C compiler on first use (cached), called through ctypes.
+    the ONNX tree ensemble walked node by node by a small C function compiled
+    with the system C compiler on first use (cached), called through ctypes.
+``CompleteForestPredictor``
+    the same trees padded to complete binary trees of one depth and stored
+    level by level (8 bytes a split), walked without a data-dependent branch:
+    ``i = 2i + 2 - (x[f] <= t)``. Smaller in cache and free of branch
+    mispredictions, so usually the fastest for shallow trees (docs/online.md).
 ``NumpyForestPredictor``
     the same walk vectorised over trees in numpy (kept for comparison).
 
-:func:`select_predictor` keeps the fastest one that reproduces ONNX Runtime
+:func:`select_predictor` times the compiled walks that reproduce ONNX Runtime
 within 1e-6 on probe inputs built from the trees' own thresholds (exact
-threshold values included, so ``<`` against ``<=`` is exercised); figures are
-in docs/online.md and benchmarks/bench_runner.py.
+threshold values included, so ``<`` against ``<=`` is exercised) and keeps
+the fastest; figures are in docs/online.md and benchmarks/bench_runner.py.
 """
 
 from __future__ import annotations
@@ -153,10 +158,11 @@ def parse_forest(onnx_bytes: bytes) -> Forest:
     model = onnx.load_from_string(onnx_bytes)
     g = model.graph
     trees = [n for n in g.node if n.op_type == "TreeEnsembleClassifier" and n.domain == "ai.onnx.ml"]
-    others = [n.op_type for n in g.node if n.op_type not in ("TreeEnsembleClassifier", "Identity")]
-    if len(trees) != 1 or others:
+    if len(trees) != 1:
         raise Unavailable(f"graph is not a single TreeEnsembleClassifier (nodes: {[n.op_type for n in g.node]})")
     node = trees[0]
+    if len(node.output) < 2 or _source_of(g, PROBABILITIES) != node.output[1]:
+        raise Unavailable(f"the {PROBABILITIES!r} output is not the tree ensemble's probabilities passed through unchanged")
     if node.input[0] != g.input[0].name:
         raise Unavailable("the tree ensemble does not read the graph input directly")
     a = {attr.name: helper.get_attribute_value(attr) for attr in node.attribute}
@@ -211,6 +217,31 @@ def parse_forest(onnx_bytes: bytes) -> Forest:
     return Forest(nodes, value, roots, _depth(nodes, roots), float(base_values[0]), True, n_features)
 
 
+def _source_of(g, name: str) -> str | None:  # noqa: ANN001 (onnx GraphProto)
+    """The tensor ``name`` is a copy of: followed back through Identity nodes
+    and multiplications by a constant 1 (as onnxmltools writes LightGBM's
+    probabilities); None if anything else computes it."""
+    from onnx import numpy_helper
+
+    producer = {out: n for n in g.node for out in n.output}
+    ones = {t.name for t in g.initializer if numpy_helper.to_array(t).size == 1 and float(numpy_helper.to_array(t).reshape(-1)[0]) == 1.0}
+    for n in g.node:  # Constant nodes holding a 1
+        if n.op_type == "Constant" and n.attribute and n.attribute[0].name == "value":
+            arr = numpy_helper.to_array(n.attribute[0].t)
+            if arr.size == 1 and float(arr.reshape(-1)[0]) == 1.0:
+                ones.add(n.output[0])
+    seen = 0
+    while name in producer and seen < len(g.node):
+        n, seen = producer[name], seen + 1
+        if n.op_type == "Identity":
+            name = n.input[0]
+        elif n.op_type == "Mul" and len(n.input) == 2 and (n.input[0] in ones) != (n.input[1] in ones):
+            name = n.input[1] if n.input[0] in ones else n.input[0]
+        else:
+            return name if n.op_type == "TreeEnsembleClassifier" else None
+    return None
+
+
 def _depth(nodes: np.ndarray, roots: np.ndarray) -> int:
     depth, frontier = 0, roots.astype(np.int64)
     while True:
@@ -246,7 +277,40 @@ double cg_predict(const cg_forest* m, const float* x) {
   }
   return m->logistic ? 1.0 / (1.0 + exp(-s)) : s;
 }
+
+/* The same sum over complete trees of depth `depth`, splits in level order
+   (children of i at 2i+1 when x <= threshold, else 2i+2), 2^depth leaves each. */
+typedef struct { int32_t feature; float threshold; } cg_split;
+typedef struct {
+  const cg_split* splits; const double* leaves;
+  int32_t n_trees; int32_t depth; int32_t logistic; double base;
+} cg_complete;
+
+double cg_predict_complete(const cg_complete* m, const float* x) {
+  const int32_t d = m->depth, n_inner = (1 << d) - 1;
+  const cg_split* sp = m->splits;
+  const double* v = m->leaves;
+  double s = m->base;
+  for (int32_t t = 0; t < m->n_trees; ++t, sp += n_inner, v += n_inner + 1) {
+    int32_t i = 0;
+    for (int32_t k = 0; k < d; ++k)
+      i = 2 * i + 2 - (x[sp[i].feature] <= sp[i].threshold);
+    s += v[i - n_inner];
+  }
+  return m->logistic ? 1.0 / (1.0 + exp(-s)) : s;
+}
 """
+
+
+class _CComplete(ctypes.Structure):
+    _fields_ = [
+        ("splits", ctypes.c_void_p),
+        ("leaves", ctypes.c_void_p),
+        ("n_trees", ctypes.c_int32),
+        ("depth", ctypes.c_int32),
+        ("logistic", ctypes.c_int32),
+        ("base", ctypes.c_double),
+    ]
 
 
 class _CForest(ctypes.Structure):
@@ -300,6 +364,8 @@ def _compiled_library() -> ctypes.CDLL:
         raise Unavailable(f"compiled walker cannot be loaded ({err})") from None
     lib.cg_predict.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
     lib.cg_predict.restype = ctypes.c_double
+    lib.cg_predict_complete.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
+    lib.cg_predict_complete.restype = ctypes.c_double
     _LIB = lib
     return lib
 
@@ -320,6 +386,64 @@ class CompiledForestPredictor:
         )
         self.x = np.zeros(forest.n_features, dtype=np.float32)
         self._fn = lib.cg_predict
+        self._args = (ctypes.addressof(self._struct), self.x.ctypes.data)
+
+    def predict(self) -> float:
+        return self._fn(*self._args)  # type: ignore[no-any-return]
+
+
+SPLIT_DTYPE = np.dtype([("feature", "<i4"), ("threshold", "<f4")])
+#: the padded layout is refused above this size (deep trees grow as 2^depth)
+COMPLETE_MAX_BYTES = 8 << 20
+
+
+def complete_layout(forest: Forest, max_bytes: int = COMPLETE_MAX_BYTES) -> tuple[np.ndarray, np.ndarray]:
+    """Every tree padded to a complete tree of depth ``forest.depth``, in level
+    order: splits (T, 2^D - 1) of SPLIT_DTYPE and leaf values (T, 2^D).
+
+    A leaf above the last level becomes splits whose leaves all carry its
+    value, so whichever way they go (NaN included) the sum is unchanged."""
+    depth, n_trees = forest.depth, len(forest.roots)
+    n_inner, n_leaves = (1 << depth) - 1, 1 << depth
+    size = n_trees * (n_inner * SPLIT_DTYPE.itemsize + n_leaves * 8)
+    if size > max_bytes:
+        raise Unavailable(f"padded to depth {depth} the trees would take {size / 2**20:.1f} MiB")
+    feature, threshold = forest.nodes["feature"], forest.nodes["threshold"]
+    true_child, false_child = forest.nodes["true_child"], forest.nodes["false_child"]
+    splits = np.zeros((n_trees, n_inner), dtype=SPLIT_DTYPE)
+    leaves = np.zeros((n_trees, n_leaves), dtype=np.float64)
+    for t, root in enumerate(forest.roots.tolist()):
+        stack = [(root, 0)]  # (node, level-order position)
+        while stack:
+            node, pos = stack.pop()
+            if pos >= n_inner:
+                leaves[t, pos - n_inner] = forest.value[node]
+                continue
+            if feature[node] < 0:  # a leaf above the last level: pass through
+                splits[t, pos] = (0, 0.0)
+                stack += [(node, 2 * pos + 1), (node, 2 * pos + 2)]
+            else:
+                splits[t, pos] = (feature[node], threshold[node])
+                stack += [(int(true_child[node]), 2 * pos + 1), (int(false_child[node]), 2 * pos + 2)]
+    return splits, leaves
+
+
+class CompleteForestPredictor:
+    name = "compiled-complete"
+
+    def __init__(self, forest: Forest) -> None:
+        lib = _compiled_library()
+        self.forest = forest
+        splits, leaves = complete_layout(forest)
+        # kept on self: the struct points into them
+        self._splits = np.ascontiguousarray(splits.reshape(-1) if splits.size else np.zeros(1, SPLIT_DTYPE))
+        self._leaves = np.ascontiguousarray(leaves.reshape(-1))
+        self._struct = _CComplete(
+            self._splits.ctypes.data, self._leaves.ctypes.data,
+            len(forest.roots), forest.depth, int(forest.logistic), forest.base,
+        )
+        self.x = np.zeros(forest.n_features, dtype=np.float32)
+        self._fn = lib.cg_predict_complete
         self._args = (ctypes.addressof(self._struct), self.x.ctypes.data)
 
     def predict(self) -> float:
@@ -397,11 +521,32 @@ class Selection:
     notes: list[str]
 
 
+def time_per_row_ns(pred: Predictor, rows: np.ndarray, n: int = 3000) -> float:
+    """Median time of one ``predict()`` over ``n`` calls cycling through ``rows``
+    (after one warm-up pass), in ns."""
+    import time
+
+    perf = time.perf_counter_ns
+    for row in rows[: min(len(rows), 200)]:
+        pred.x[:] = row
+        pred.predict()
+    ts = np.empty(n, dtype=np.int64)
+    for k in range(n):
+        pred.x[:] = rows[k % len(rows)]
+        t0 = perf()
+        pred.predict()
+        ts[k] = perf() - t0
+    return float(np.median(ts))
+
+
 def select_predictor(onnx_bytes: bytes, n_features: int, choice: str = "auto") -> Selection:
     """The predictor for ``choice`` (``auto``, ``compiled``, ``onnxruntime``).
 
-    ``auto`` prefers the compiled walk (measured fastest, docs/online.md) when
-    it reproduces ONNX Runtime within 1e-6 on probe rows, else ONNX Runtime.
+    ``auto`` and ``compiled`` time the compiled walks (node by node, and
+    complete trees level by level) that reproduce ONNX Runtime within 1e-6 on
+    probe rows and keep the fastest; ``auto`` falls back to ONNX Runtime when
+    neither can be used. The walks sum the same leaves in the same order, so
+    either gives the same probability to the last bit.
     """
     reference = OrtPredictor(onnx_bytes, n_features, mode="run")
     notes: list[str] = []
@@ -410,12 +555,28 @@ def select_predictor(onnx_bytes: bytes, n_features: int, choice: str = "auto") -
             forest = parse_forest(onnx_bytes)
             if forest.n_features != n_features:
                 raise Unavailable(f"the trees read {forest.n_features} features, the model lists {n_features}")
-            compiled = CompiledForestPredictor(forest)
-            worst = agreement(compiled, reference, probe_inputs(forest))
-            if worst > MATCH_TOLERANCE:
-                raise Unavailable(f"differs from ONNX Runtime by {worst:.2e}")
-            notes.append(f"compiled tree walk ({len(forest.roots)} trees, depth {forest.depth}; matches ONNX Runtime within {worst:.1e})")
-            return Selection(compiled, reference, notes)
+            probes = probe_inputs(forest)
+            timed: list[tuple[float, Predictor, float]] = []
+            for cls in (CompleteForestPredictor, CompiledForestPredictor):
+                try:
+                    pred = cls(forest)
+                    worst = agreement(pred, reference, probes)
+                    if worst > MATCH_TOLERANCE:
+                        raise Unavailable(f"differs from ONNX Runtime by {worst:.2e}")
+                except Unavailable as why:
+                    notes.append(f"{cls.name} not used: {why}")
+                    continue
+                timed.append((time_per_row_ns(pred, probes), pred, worst))
+            if not timed:
+                raise Unavailable("no compiled walk reproduces this model")
+            ns, best, worst = min(timed, key=lambda c: c[0])
+            others = ", ".join(f"{p.name} {t / 1e3:.1f} µs" for t, p, _ in timed if p is not best)
+            notes.append(
+                f"{best.name} tree walk ({len(forest.roots)} trees, depth {forest.depth}; "
+                f"matches ONNX Runtime within {worst:.1e}; median {ns / 1e3:.1f} µs a row"
+                + (f", against {others})" if others else ")")
+            )
+            return Selection(best, reference, notes)
         except Unavailable as why:
             if choice == "compiled":
                 raise ModelError(f"runner.predictor=compiled is not possible for this model: {why}; use auto or onnxruntime") from None
