@@ -58,7 +58,8 @@ def load_data(kind: str, rows: int, seed: int) -> tuple[OfflineData, dict[str, A
         kind = "offline" if paths.OFFLINE.exists() else "synthetic"
     if kind == "offline":
         data = load_offline(paths.OFFLINE)
-        return data, {"kind": "offline", "path": str(paths.OFFLINE), "data_hash": data.data_hash}
+        features = {"features": data.spec.get("features"), "feature_columns": data.feature_columns}
+        return data, {"kind": "offline", "path": str(paths.OFFLINE), "data_hash": data.data_hash, **features}
     from contactguard.tuning.synthetic import make_offline
 
     placements = 5
