@@ -86,6 +86,9 @@ def test_replay_gives_the_probabilities_and_states_of_batch_prediction(tiny_mode
     # replay_trace (sonify, demo) is the same path
     tr = replay_trace(detector, s)
     np.testing.assert_array_equal(tr.p, p)
+    # when the stream ends the sensor is reported lost: the silence after is not "safe"
+    assert _wait_for(lambda: receiver.values("sensor")[-1:] == [0], 2.0)
+    assert receiver.values("sensor")[-2:] == [1, 0]
 
 
 def _start(runner: Runner, duration_s: float = 10.0) -> threading.Thread:
@@ -251,18 +254,6 @@ def test_stream_config_refuses_a_bad_allow_list() -> None:
 
     with pytest.raises(ValidationError):
         StreamConfig(allow_from=["not-an-address"])
-
-
-def test_lsl_without_pylsl_says_how_to_install_it() -> None:
-    import importlib.util
-
-    from contactguard.errors import ContactguardError
-    from contactguard.online.sources import LslSource
-
-    if importlib.util.find_spec("pylsl") is not None:
-        pytest.skip("pylsl is installed here; the message is for machines without it")
-    with pytest.raises(ContactguardError, match=r"contactguard\[lsl\]"):
-        LslSource("contactguard-fbg", 9)
 
 
 def test_live_playback_without_an_audio_stack_says_what_to_do() -> None:

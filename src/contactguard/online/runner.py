@@ -286,6 +286,12 @@ class Runner:
                     break
             elif r < 0:
                 stats.ended = "end of stream"
+                # nothing more will come: say so, so that the silence after is not "safe"
+                if sensor_ok:
+                    sensor_ok = self.sensor_ok = False
+                    out.sensor(0)
+                    if on_update is not None:
+                        on_update(0.0, bool(state), False)
                 break
         det.state = bool(state)
         stats.duration_s = (clock() - start) / 1e9

@@ -10,7 +10,7 @@ What it sounds like (``runner.sound``):
 - collision state on: an alarm instead, a bright two-tone siren
   (1175/1568 Hz, odd harmonics, alternating 4 times a second);
 - sensor lost: a low buzz (196 Hz square) in two short bursts each second,
-  over everything else, so silence never means safe.
+  in place of everything else, so silence never means safe.
 """
 
 from __future__ import annotations

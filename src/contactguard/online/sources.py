@@ -10,6 +10,7 @@ never an exception: it is dropped, counted by reason in ``drops``, and
 
 from __future__ import annotations
 
+import importlib
 import ipaddress
 import math
 import socket
@@ -249,7 +250,17 @@ class ReplaySource:
 
 
 class LslSource:
-    """A Lab Streaming Layer inlet (optional extra ``lsl``), resolved by stream name."""
+    """A Lab Streaming Layer inlet (optional extra ``lsl``), resolved by stream name.
+
+    The stream's own metadata is checked once, here: it must be numeric (not
+    strings); its channel labels (``desc/channels/channel/label``, one per
+    channel or none) are its layout, ``channel_names``; a stream without labels
+    must carry ``n_channels`` channels (``runner.stream.channel_names``).
+    ``t_ns`` is the sample's LSL timestamp (the sender's clock) in ns. A sample
+    holding NaN or inf is dropped and counted (``non_finite``); LSL itself
+    refuses a sample of the wrong length at the sender. A sender lost for good
+    (one LSL cannot recover) ends the stream: ``receive`` returns -1.
+    """
 
     def __init__(self, name: str, n_channels: int, resolve_timeout_s: float = 5.0) -> None:
         try:
@@ -258,37 +269,76 @@ class LslSource:
             raise ContactguardError(
                 "runner.stream.kind=lsl needs pylsl, which is not installed; pip install 'contactguard[lsl]' or use udp/osc"
             ) from None
+        except RuntimeError:  # pylsl without liblsl: its pure-Python wheel (Linux with glibc < 2.35)
+            raise ContactguardError(
+                "runner.stream.kind=lsl: pylsl is installed but cannot load liblsl; "
+                "conda install -c conda-forge liblsl, or set PYLSL_LIB to a liblsl from github.com/sccn/liblsl/releases"
+            ) from None
+        # pylsl 1.16 exports LostError; from 1.17 it lives in pylsl.util only
+        self._lost: type[Exception] = getattr(pylsl, "LostError", None) or importlib.import_module("pylsl.util").LostError
         streams = pylsl.resolve_byprop("name", name, timeout=resolve_timeout_s)
         if not streams:
             raise ContactguardError(f"no LSL stream named {name!r} found in {resolve_timeout_s:g} s; start the sender or fix runner.stream.lsl_name")
-        info = streams[0]
-        self.inlet = pylsl.StreamInlet(info, max_buflen=1)
+        inlet = pylsl.StreamInlet(streams[0], max_buflen=1)
+        try:
+            # resolving gives the header only; the full info (labels) comes from the sender
+            info = inlet.info(timeout=resolve_timeout_s)
+        except RuntimeError:  # pylsl's TimeoutError, LostError
+            raise ContactguardError(
+                f"LSL stream {name!r} was found but sent no description in {resolve_timeout_s:g} s; check that its sender is still running"
+            ) from None
+        if info.channel_format() == pylsl.cf_string:
+            raise ContactguardError(f"LSL stream {name!r} sends strings; send the wavelengths as float32 or double64 channels")
+        count = info.channel_count()
         labels: list[str] = []
-        ch = self.inlet.info().desc().child("channels").child("channel")
+        ch = info.desc().child("channels").child("channel")
         while not ch.empty():
             labels.append(ch.child_value("label"))
             ch = ch.next_sibling()
+        if labels and (len(labels) != count or not all(labels) or len(set(labels)) != len(labels)):
+            raise ContactguardError(
+                f"LSL stream {name!r} labels its {count} channels {','.join(labels)}; "
+                "give each channel one unique label in desc/channels, or none and set runner.stream.channel_names"
+            )
+        if not labels and count != n_channels:
+            raise ContactguardError(
+                f"LSL stream {name!r} has {count} channels but runner.stream.channel_names lists {n_channels}; "
+                "fix runner.stream.channel_names or label the stream's channels"
+            )
+        try:
+            # subscribe now: samples sent from here on are queued, none lost to a lazy first pull
+            inlet.open_stream(timeout=resolve_timeout_s)
+        except RuntimeError:
+            raise ContactguardError(
+                f"LSL stream {name!r} was found but did not open in {resolve_timeout_s:g} s; check that its sender is still running"
+            ) from None
+        self.inlet = inlet
+        self._pull = inlet.pull_sample
         self.channel_names = labels or None
-        self.n_channels = n_channels
-        self.values = np.zeros(n_channels, dtype=np.float64)
+        self.n_channels = count
+        self.values = np.zeros(count, dtype=np.float64)
         self.t_ns = 0
         self.seq = 0
         self.received = 0
         self.drops: Counter[str] = Counter()
+        self.ended = False
 
     def receive(self, timeout_s: float) -> int:
-        sample, ts = self.inlet.pull_sample(timeout=max(timeout_s, 0.0))
+        if self.ended:
+            return -1
+        try:
+            sample, ts = self._pull(timeout=timeout_s if timeout_s > 0 else 0.0)
+        except self._lost:
+            self.ended = True
+            return -1
         if sample is None:
-            return 0
-        if len(sample) != self.n_channels:
-            self.drops["wrong_channels"] += 1
             return 0
         v = np.asarray(sample, dtype=np.float64)
         if not np.isfinite(v).all():
             self.drops["non_finite"] += 1
             return 0
         self.values = v
-        self.t_ns = int(ts * 1e9)
+        self.t_ns = round(ts * 1e9)
         self.seq += 1
         self.received += 1
         return 1
