@@ -6,3 +6,9 @@ n_threads: 1
 # train: thresholds from out-of-fold probabilities on at most this many rows
 # (null: all). 15000 keeps sklearn GBM's train stage under a minute.
 oof_max_rows: 15000
+# train: the hysteresis thresholds from the out-of-fold ROC. Youden's J is
+# flat near its top, so "on" is threshold_prefer_on when its J is within
+# threshold_j_tolerance of the best, else the nearest threshold that is.
+threshold_prefer_on: 0.6
+threshold_j_tolerance: 0.01
+threshold_gap: 0.2

@@ -79,9 +79,22 @@ def apply_hysteresis(p: np.ndarray, t_ns: np.ndarray, thresholds: Thresholds) ->
 
 
 def choose_thresholds(
-    y_true: np.ndarray, p: np.ndarray, gap: float = 0.2, min_hold_s: float = 0.25
+    y_true: np.ndarray,
+    p: np.ndarray,
+    gap: float = 0.2,
+    min_hold_s: float = 0.25,
+    prefer_on: float = 0.6,
+    j_tolerance: float = 0.01,
 ) -> Thresholds:
-    """Pick ``on`` from a validation ROC (Youden's J), ``off`` = ``on - gap``.
+    """Pick ``on`` from a validation ROC, ``off`` = ``on - gap``.
+
+    Youden's J (TPR - FPR) is flat near its top: on the default dataset every
+    threshold from about 0.3 to 0.9 is within 0.01 of the best, and its
+    argmax alone landed anywhere from 0.3 to 0.8 between libraries and runs.
+    So every threshold whose J lies within ``j_tolerance`` of the best counts
+    as equally good, and ``on`` is ``prefer_on`` (the runner's documented
+    default) when it is one of them, else the good threshold nearest to it.
+    ``j_tolerance=0`` gives the plain argmax.
 
     ``on`` is kept within [0.3, 0.9] so that one lucky split cannot make the
     detector trigger-happy or deaf; ``off`` at least 0.05.
@@ -91,10 +104,16 @@ def choose_thresholds(
     y = np.asarray(y_true).astype(int)
     if y.min() == y.max():
         return Thresholds(min_hold_s=min_hold_s)
-    fpr, tpr, thr = roc_curve(y, np.asarray(p, dtype=float))
+    score = np.asarray(p, dtype=float)
+    fpr, tpr, thr = roc_curve(y, score)
     j = tpr - fpr
     finite = np.isfinite(thr)
-    best = float(thr[finite][np.argmax(j[finite])])
-    on = float(np.clip(best, 0.3, 0.9))
+    thr, j = thr[finite], j[finite]
+    best = float(np.max(j))
+    good = thr[j >= best - j_tolerance]
+    pos, neg = y == 1, y == 0
+    j_prefer = float(np.mean(score[pos] >= prefer_on) - np.mean(score[neg] >= prefer_on))
+    chosen = prefer_on if j_prefer >= best - j_tolerance else float(good[np.argmin(np.abs(good - prefer_on))])
+    on = float(np.clip(chosen, 0.3, 0.9))
     off = float(max(0.05, on - gap))
     return Thresholds(on=round(on, 4), off=round(off, 4), min_hold_s=min_hold_s)

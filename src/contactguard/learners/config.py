@@ -18,3 +18,9 @@ class ModelConfig(Section):
     # probabilities on a seeded random subset of at most this many rows
     # (null: every row); the final model always fits on every row
     oof_max_rows: int | None = Field(default=None, ge=100)
+    # the hysteresis "on" threshold: this one when its out-of-fold Youden's J
+    # is within threshold_j_tolerance of the best, else the nearest threshold
+    # that is (decision.choose_thresholds); "off" = on - threshold_gap
+    threshold_prefer_on: float = Field(default=0.6, gt=0, lt=1)
+    threshold_j_tolerance: float = Field(default=0.01, ge=0, le=1)
+    threshold_gap: float = Field(default=0.2, gt=0, lt=1)

@@ -59,7 +59,10 @@ def fit_model(params: StageParams, library: str, data: OfflineData, report: dict
     knobs = Knobs.from_dict(report["chosen"]["params"])
     oof = data.subset(sample_rows(len(data.y), params.model.oof_max_rows, params.seed))
     p_oof = out_of_fold_proba(library, knobs, oof, params)
-    thresholds = choose_thresholds(oof.y, p_oof)
+    m = params.model
+    thresholds = choose_thresholds(
+        oof.y, p_oof, gap=m.threshold_gap, prefer_on=m.threshold_prefer_on, j_tolerance=m.threshold_j_tolerance
+    )
     oof_accuracy = float(np.mean((p_oof >= 0.5) == oof.y))
 
     learner = build(library, knobs, seed=params.seed, n_threads=params.model.n_threads)
