@@ -31,21 +31,9 @@ from contactguard.config import load_params
 from contactguard.decision import Thresholds, apply_hysteresis
 from contactguard.evaluation.models import load_trained
 from contactguard.io import write_json_atomically
-from contactguard.rig.scenarios import build_rig, plan_sessions
+from contactguard.rig.scenarios import build_rig, plan_sessions, touch_side, touches_with_bends
 
 OUT = paths.REPORTS / "analysis" / "hand_touches.json"
-
-
-def touch_side(rig, touch, bend_rad: float) -> str:  # noqa: ANN001 (rig types)
-    """``inner`` when the finger presses on the concave side of the bend (as every
-    offline obstacle does), ``outer`` on the convex side."""
-    k = int(np.argmin(np.abs(rig.free_bend_rad - bend_rad)))
-    pts = rig.free_points_m[k]
-    i = int(np.clip(np.argmin(np.abs(rig.rod.point_s_m - touch.s_m)), 1, len(pts) - 2))
-    tangent = pts[i + 1] - pts[i - 1]
-    left = np.array([-tangent[1], tangent[0]])  # a positive bend curls toward the left normal
-    finger_left = float(np.dot(left, touch.direction)) > 0
-    return "inner" if finger_left == (bend_rad > 0) else "outer"
 
 
 def thresholds(own: Thresholds, on: float | None) -> Thresholds:
@@ -78,8 +66,7 @@ def main(argv: list[str] | None = None) -> int:
         t0 = int(gt.t_ns.iloc[0])  # the session's first sample is its t = 0
         probs = {lib: m.probabilities(table) for lib, m in models.items()}
         decisions = {lib: apply_hysteresis(probs[lib], t, thresholds(m.thresholds, args.on)) for lib, m in models.items()}
-        holds = [s for s in plan.strokes if s.kind == "hold"]
-        for stroke, touch in zip(holds, plan.touches, strict=False):
+        for touch, bend in touches_with_bends(plan):
             lo, hi = t0 + int(touch.t_start_s * 1e9), t0 + int(touch.t_end_s * 1e9)
             if hi > t[-1]:
                 continue  # the session ended before the touch did
@@ -89,8 +76,8 @@ def main(argv: list[str] | None = None) -> int:
             rows.append({
                 "session_id": plan.session_id,
                 "t_start_s": round(touch.t_start_s, 2),
-                "side": touch_side(rig, touch, stroke.target_rad),
-                "bend_deg": round(float(np.rad2deg(stroke.target_rad)), 1),
+                "side": touch_side(rig, touch, bend),
+                "bend_deg": round(float(np.rad2deg(bend)), 1),
                 "s_mm": round(1e3 * touch.s_m, 1),
                 "depth_mm": round(1e3 * touch.depth_m, 1),
                 "max_force_n": round(float(g.force_n.max()), 3) if len(g) else None,

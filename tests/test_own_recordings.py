@@ -65,7 +65,7 @@ def test_pipeline_runs_on_a_folder_of_csv_sessions_with_a_manifest(tmp_path: Pat
     assert sorted(sessions["role"]) == sorted(r[2] for r in rows)
     offline = pd.read_parquet(project / "data/processed/offline.parquet")
     unseen = pd.read_parquet(project / "data/processed/unseen.parquet")
-    assert offline["placement_id"].nunique() == 2
+    assert sorted(offline["placement_id"].unique()) == ["p0", "p1", "probe0"]  # two places and the stylus session
     assert set(unseen["material"]) == {"hand", "foam"}
     assert (unseen["gt_contact"] == -1).all(), "no ground truth was given, so none may appear"
     assert 0 < offline["label"].mean() < 1, "the camera labelled both contact and free motion"

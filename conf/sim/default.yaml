@@ -6,6 +6,8 @@ seed: 7
 placements: 5
 offline_material: abs
 offline_duration_s: 114.0
+# offline sessions with a stylus pressing the held CM from either side (0: the paper's protocol)
+offline_probe_sessions: 1
 unseen:
 - material: gelatin
   count: 1

@@ -18,6 +18,7 @@ def tiny_config(**changes: object) -> SimConfig:
         placements=1,
         offline_duration_s=3.0,
         unseen=[UnseenSet(material="hand", count=1, duration_s=3.0)],
+        offline_probe_sessions=0,
         workers=1,
     )
     base.update(changes)

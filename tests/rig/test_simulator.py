@@ -12,7 +12,7 @@ import yaml
 
 from contactguard.config import load_params
 from contactguard.rig.config import SimConfig
-from contactguard.rig.scenarios import Rig, _centre, build_rig, plan_sessions
+from contactguard.rig.scenarios import Rig, _centre, build_rig, plan_sessions, touch_side, touches_with_bends
 from contactguard.rig.simulator import generate, simulate_all, simulate_session
 
 from .conftest import tiny_config
@@ -38,7 +38,7 @@ def test_default_dataset_is_the_papers() -> None:
     cfg = load_params(ROOT / "params.yaml").sim
     rig = build_rig(cfg)
     plans = plan_sessions(cfg, rig)
-    offline = [p for p in plans if p.role == "offline"]
+    offline = [p for p in plans if p.role == "offline" and p.obstacle is not None]
     unseen = [p for p in plans if p.role == "unseen"]
     # five placements of one hard oval, ~57,000 FBG samples
     assert len(offline) == cfg.placements == 5
@@ -61,7 +61,26 @@ def test_default_dataset_is_the_papers() -> None:
     # more placements keep the first ones
     more = plan_sessions(cfg.model_copy(update={"placements": 8}), rig)
     assert [p.obstacle for p in more[:5]] == [p.obstacle for p in offline]
-    assert sum(p.role == "offline" for p in more) == 8
+    assert sum(p.role == "offline" and p.obstacle is not None for p in more) == 8
+
+
+def test_offline_probe_sessions_press_on_both_sides_and_change_nothing_else() -> None:
+    """Every fixed obstacle meets the inner side of the CM's bend; the stylus
+    sessions add contacts on the outer side, as their own placement group,
+    without moving any other session (unseen ones included)."""
+    cfg = load_params(ROOT / "params.yaml").sim
+    rig = build_rig(cfg)
+    plans = plan_sessions(cfg, rig)
+    probes = [p for p in plans if p.role == "offline" and p.obstacle is None]
+    assert len(probes) == cfg.offline_probe_sessions == 1
+    probe = probes[0]
+    assert probe.material == cfg.offline_material and probe.placement_id == "probe0"
+    assert round(probe.duration_s * cfg.fbg.rate_hz) == 11_400
+    sides = [touch_side(rig, t, bend) for t, bend in touches_with_bends(probe)]
+    assert len(sides) >= 10 and sides.count("outer") >= 3 and sides.count("inner") >= 3
+    paper = plan_sessions(cfg.model_copy(update={"offline_probe_sessions": 0}), rig)
+    assert paper == [p for p in plans if p not in probes]
+    assert plans[: len(paper)] == paper  # the probes come last: nothing else moves on the device clock
 
 
 def test_session_tables_and_metadata(cfg: SimConfig, rig: Rig) -> None:
@@ -122,16 +141,16 @@ def test_simulate_stage_writes_data_report_and_mlflow_run(in_tmp_project: Path) 
     _tiny_params(in_tmp_project)
     simulate.main()
     files = sorted(p.name for p in (in_tmp_project / "data/raw/sim").iterdir())
-    assert files == ["sim-offline-abs-p0.mcap", "sim-unseen-foam-0.mcap"]
+    assert files == ["sim-offline-abs-p0.mcap", "sim-offline-abs-probe0.mcap", "sim-unseen-foam-0.mcap"]
     report = json.loads((in_tmp_project / "reports/simulate.json").read_text())
-    assert report["offline_samples"] == 200 and report["unseen_samples"] == 200
+    assert report["offline_samples"] == 400 and report["unseen_samples"] == 200
     assert "foam" in report["unseen"] and report["wall_s"] > 0
 
     import mlflow
 
     runs = mlflow.search_runs(experiment_names=["contactguard"])
     assert len(runs) == 1 and runs["params.sim.placements"].iloc[0] == "1"
-    assert runs["metrics.offline_samples"].iloc[0] == 200
+    assert runs["metrics.offline_samples"].iloc[0] == 400
 
 
 def test_simulate_command_writes_csv_folders(tmp_path: Path) -> None:
@@ -145,7 +164,9 @@ def test_simulate_command_writes_csv_folders(tmp_path: Path) -> None:
         app, ["simulate", "--format", "csv", "--out", str(out), "--params", str(tmp_path / "params.yaml")]
     )
     assert result.exit_code == 0, result.output
-    assert sorted(p.name for p in out.iterdir()) == ["sim-offline-abs-p0", "sim-unseen-foam-0"]
+    assert sorted(p.name for p in out.iterdir()) == ["sim-offline-abs-p0", "sim-offline-abs-probe0", "sim-unseen-foam-0"]
+    probe = json.loads((out / "sim-offline-abs-probe0" / "meta.json").read_text())
+    assert (probe["role"], probe["material"], probe["placement_id"]) == ("offline", "abs", "probe0")
     meta = json.loads((out / "sim-unseen-foam-0" / "meta.json").read_text())
     assert (meta["role"], meta["material"], meta["placement_id"]) == ("unseen", "foam", "u-foam-0")
     fbg = pd.read_csv(out / "sim-offline-abs-p0" / "fbg.csv")

@@ -221,6 +221,10 @@ class SimConfig(Section):
     placements: int = Field(ge=1)
     offline_material: str = "abs"
     offline_duration_s: float = Field(default=114.0, gt=0)
+    # Offline sessions (of offline_duration_s) in which a stylus of the offline
+    # material presses on the held CM from either side: contacts on the outer
+    # side of the bend, which no fixed obstacle gives. 0: the paper's protocol.
+    offline_probe_sessions: int = Field(default=1, ge=0)
     unseen: list[UnseenSet] = Field(default_factory=_default_unseen)
     # Worker processes over sessions.
     workers: int = Field(default=2, ge=1)

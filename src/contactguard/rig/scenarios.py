@@ -7,6 +7,13 @@ with varied overdrive, near misses, sweeps to the far side, varied speeds and
 pauses); the unseen set is soft gelatin, sponge foam, the hard obstacle at new
 places, and a hand touching along the body.
 
+Beyond the paper, ``sim.offline_probe_sessions`` adds offline sessions in which
+a rigid stylus of the offline material presses on the held CM from either
+side. A CM bending into a fixed obstacle always meets it with the inner
+(concave) side of its bend; only a moving object presses on the outer side,
+and without such contacts in the offline data no model learns them
+(docs/evaluation.md, analysis/hand_touches.py).
+
 Everything is drawn from seeds: the rig's constants from ``sim.seed``, each
 session from its own seed derived from ``sim.seed`` and the session's role,
 material and index (so adding placements leaves the first ones unchanged).
@@ -273,8 +280,17 @@ def plan_strokes(cfg: SimConfig, duration_s: float, contact_bend_rad: float, far
     return tuple(strokes)
 
 
-def plan_hand(cfg: SimConfig, rig: Rig, duration_s: float, rng: np.random.Generator) -> tuple[tuple[Stroke, ...], tuple[Touch, ...]]:
-    """Holds of the CM at random bends, and a hand touching it along its body during each hold."""
+def plan_hand(
+    cfg: SimConfig,
+    rig: Rig,
+    duration_s: float,
+    rng: np.random.Generator,
+    radius_mm: tuple[float, float] = (7.0, 9.0),
+    depth_mm: tuple[float, float] = (1.5, 6.0),
+) -> tuple[tuple[Stroke, ...], tuple[Touch, ...]]:
+    """Holds of the CM at random bends, and a finger (or a stylus, of
+    ``radius_mm``) touching it along its body from either side during each
+    hold, pressed ``depth_mm`` past the free surface."""
     rod = rig.rod
     mount = mount_outline_m(cfg)
     strokes: list[Stroke] = [Stroke(0.0, np.deg2rad(20.0), 0.5, "rest")]
@@ -293,7 +309,7 @@ def plan_hand(cfg: SimConfig, rig: Rig, duration_s: float, rng: np.random.Genera
             tangent /= np.hypot(*tangent)
             direction = float(rng.choice([-1.0, 1.0])) * np.array([-tangent[1], tangent[0]])
             surface = pts[i] + direction * rod.radius_m
-            radius = rng.uniform(7e-3, 9e-3)
+            radius = rng.uniform(radius_mm[0] * 1e-3, radius_mm[1] * 1e-3)
             far = surface + direction * (radius + 0.025)
             finger = Capsule(tuple(far), tuple(far + direction * 0.12), radius)
             pressed = translated(finger, *(-direction * (0.025 + 0.006)))
@@ -309,7 +325,7 @@ def plan_hand(cfg: SimConfig, rig: Rig, duration_s: float, rng: np.random.Genera
             surface_m=(float(surface[0]), float(surface[1])),
             direction=(float(direction[0]), float(direction[1])),
             radius_m=float(radius),
-            depth_m=float(rng.uniform(1.5e-3, 6.0e-3)),
+            depth_m=float(rng.uniform(depth_mm[0] * 1e-3, depth_mm[1] * 1e-3)),
             s_m=float(rod.point_s_m[i]),
         )
         touches.append(touch)
@@ -319,8 +335,27 @@ def plan_hand(cfg: SimConfig, rig: Rig, duration_s: float, rng: np.random.Genera
     return tuple(strokes), tuple(touches)
 
 
+def touch_side(rig: Rig, touch: Touch, bend_rad: float) -> str:
+    """``inner`` when ``touch`` presses on the concave side of the free CM bent
+    to ``bend_rad`` (as every fixed obstacle does), ``outer`` on the convex side."""
+    k = int(np.argmin(np.abs(rig.free_bend_rad - bend_rad)))
+    pts = rig.free_points_m[k]
+    i = int(np.clip(np.argmin(np.abs(rig.rod.point_s_m - touch.s_m)), 1, len(pts) - 2))
+    tangent = pts[i + 1] - pts[i - 1]
+    left = np.array([-tangent[1], tangent[0]])  # a positive bend curls toward the left normal
+    finger_left = float(np.dot(left, touch.direction)) > 0
+    return "inner" if finger_left == (bend_rad > 0) else "outer"
+
+
+def touches_with_bends(plan: SessionPlan) -> list[tuple[Touch, float]]:
+    """Each touch of a touch session with the bend the CM is held at meanwhile."""
+    holds = [s for s in plan.strokes if s.kind == "hold"]
+    return [(t, s.target_rad) for s, t in zip(holds, plan.touches, strict=False)]
+
+
 def plan_sessions(cfg: SimConfig, rig: Rig) -> list[SessionPlan]:
-    """Every session of the dataset: ``sim.placements`` offline, then the unseen sets."""
+    """Every session of the dataset: ``sim.placements`` offline, the unseen
+    sets, then the offline probe sessions."""
     plans: list[SessionPlan] = []
     offline_centres: list[np.ndarray] = []
     for i in range(cfg.placements):
@@ -355,6 +390,20 @@ def plan_sessions(cfg: SimConfig, rig: Rig) -> list[SessionPlan]:
                     contact_bend_rad=bend, info={"contact_s_m": s_hit},
                 )
             )
+    # last, so that adding them leaves every other session where it was on the device clock
+    for i in range(cfg.offline_probe_sessions):
+        seed = session_seed(cfg.seed, "offline-probe", cfg.offline_material, i)
+        rng = np.random.default_rng([seed, _PLACE_STREAM])
+        # a stylus about as thick as the offline oval (4.5 to 7 mm radius), pressed
+        # 0.5 to 2.5 mm: about the 0.5 to 2 N the CM meets the fixed oval with
+        # (pressed 1.5 to 6 mm like the soft hand, the rigid stylus reached 20 N)
+        strokes, touches = plan_hand(cfg, rig, cfg.offline_duration_s, rng, radius_mm=(4.5, 7.0), depth_mm=(0.5, 2.5))
+        plans.append(
+            SessionPlan(
+                f"sim-offline-{cfg.offline_material}-probe{i}", "offline", cfg.offline_material, f"probe{i}", i, seed,
+                cfg.offline_duration_s, None, strokes, touches,
+            )
+        )
     return plans
 
 
