@@ -31,6 +31,7 @@ sim:
   placements: 5
   offline_material: abs
   offline_duration_s: 114.0
+  offline_probe_sessions: 1
   unseen:
   - material: gelatin
     count: 1
@@ -224,6 +225,9 @@ model:
   - lightgbm
   n_threads: 1
   oof_max_rows: 15000
+  threshold_prefer_on: 0.6
+  threshold_j_tolerance: 0.01
+  threshold_gap: 0.2
 tune:
   backend: local
   dask_address: ''
