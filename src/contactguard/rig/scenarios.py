@@ -395,8 +395,9 @@ def plan_sessions(cfg: SimConfig, rig: Rig) -> list[SessionPlan]:
         seed = session_seed(cfg.seed, "offline-probe", cfg.offline_material, i)
         rng = np.random.default_rng([seed, _PLACE_STREAM])
         # a stylus about as thick as the offline oval (4.5 to 7 mm radius), pressed
-        # 0.5 to 2.5 mm: about the 0.5 to 2 N the CM meets the fixed oval with
-        # (pressed 1.5 to 6 mm like the soft hand, the rigid stylus reached 20 N)
+        # 0.5 to 2.5 mm: contact forces of median 1.2 N, up to 6.5 N, near the
+        # 0.6-0.9 N median (up to 1.9 N) of the fixed oval; pressed 1.5 to 6 mm
+        # like the soft hand, the rigid stylus reached 20 N
         strokes, touches = plan_hand(cfg, rig, cfg.offline_duration_s, rng, radius_mm=(4.5, 7.0), depth_mm=(0.5, 2.5))
         plans.append(
             SessionPlan(
