@@ -31,31 +31,24 @@ def _fmt(x: Any, fmt: str) -> str:
 
 def summary_table(metrics: dict[str, Any], promotion: dict[str, Any] | None) -> Any:
     """A Rich table of the libraries in ``metrics`` (reports/metrics.json), 80 columns wide."""
-    from rich import box
-    from rich.table import Table
+    from contactguard.console import compact_table
 
     select_by = (promotion or {}).get("select_by") or "cross-validated"
-    table = Table(
-        title=f"Unseen sessions against vision labels; CV = {select_by} cross-validation score",
-        title_justify="left",
-        box=box.SIMPLE_HEAD,
-        show_edge=False,
-        pad_edge=False,
-        padding=(0, 0),
+    table = compact_table(
+        f"Unseen sessions against vision labels; CV = {select_by} cross-validation score",
+        (
+            ("library", False),
+            ("ver", True),
+            ("CV", True),
+            ("bal.acc", True),
+            ("latency ms\nmed/p95", True),
+            ("missed", True),
+            ("FA/min", True),
+            ("fit s", True),
+            ("gates", False),
+            ("alias", False),
+        ),
     )
-    for col, right in (
-        ("library", False),
-        ("ver", True),
-        ("CV", True),
-        ("bal.acc", True),
-        ("latency ms\nmed/p95", True),
-        ("missed", True),
-        ("FA/min", True),
-        ("fit s", True),
-        ("gates", False),
-        ("alias", False),
-    ):
-        table.add_column(col, justify="right" if right else "left", no_wrap=True)
     for lib, m in libraries(metrics).items():
         o = m["overall"]
         if m.get("champion"):

@@ -17,14 +17,13 @@ from typing import Any
 import numpy as np
 
 from contactguard.errors import ModelError
-from contactguard.learners.base import Learner, feature_fraction, sigmoid
+from contactguard.learners._booster import BoosterLearner
+from contactguard.learners.base import feature_fraction, sigmoid
 
 
-class Lightgbm(Learner):
+class Lightgbm(BoosterLearner):
     library = "lightgbm"
     native_file = "model.txt"
-
-    _booster: Any = None
 
     def native_params(self, n_features: int) -> dict[str, Any]:
         k = self.knobs
@@ -72,9 +71,6 @@ class Lightgbm(Learner):
         for _ in range(n_trees, self.knobs.n_estimators):
             yield sigmoid(margin)
 
-    def _save(self, path: Path) -> None:
-        self._booster.save_model(str(path))
-
     @classmethod
     def _load(cls, path: Path) -> tuple[Any, int]:
         import lightgbm as lgb
@@ -84,13 +80,6 @@ class Lightgbm(Learner):
         except lgb.basic.LightGBMError as err:
             raise ModelError(f"{path}: not a readable LightGBM model ({err}); retrain it") from None
         return booster, int(booster.num_feature())
-
-    def _set_native(self, model: Any, n_features: int) -> None:
-        self._booster, self.n_features = model, n_features
-
-    @property
-    def native_model(self) -> Any:
-        return self._booster
 
     def _float32_thresholds(self) -> Any:
         """The same booster with every split threshold floored to float32

@@ -16,14 +16,13 @@ from typing import Any
 import numpy as np
 
 from contactguard.errors import ModelError
-from contactguard.learners.base import Learner, feature_fraction, sigmoid
+from contactguard.learners._booster import BoosterLearner
+from contactguard.learners.base import feature_fraction, sigmoid
 
 
-class Xgboost(Learner):
+class Xgboost(BoosterLearner):
     library = "xgboost"
     native_file = "model.ubj"
-
-    _booster: Any = None
 
     def native_params(self, n_features: int) -> dict[str, Any]:
         k = self.knobs
@@ -65,9 +64,6 @@ class Xgboost(Learner):
             margin += np.asarray(tree, dtype=np.float64) - base
             yield sigmoid(margin)
 
-    def _save(self, path: Path) -> None:
-        self._booster.save_model(str(path))
-
     @classmethod
     def _load(cls, path: Path) -> tuple[Any, int]:
         import xgboost as xgb
@@ -80,11 +76,7 @@ class Xgboost(Learner):
 
     def _set_native(self, model: Any, n_features: int) -> None:
         model.set_param({"nthread": self.n_threads})
-        self._booster, self.n_features = model, n_features
-
-    @property
-    def native_model(self) -> Any:
-        return self._booster
+        super()._set_native(model, n_features)
 
     def _to_onnx(self, n_features: int) -> Any:
         import onnxmltools

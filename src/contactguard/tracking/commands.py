@@ -40,36 +40,29 @@ def register(app: typer.Typer) -> None:
         show_history: Annotated[bool, typer.Option("--history", help="also list every promotion to champion")] = False,
     ) -> None:
         """List the registered versions, their scores and aliases."""
-        from rich import box
         from rich.console import Console
-        from rich.table import Table
 
+        from contactguard.console import compact_table
         from contactguard.tracking import registry
 
         client, name, uri = _client_and_name(name)
         by_version: dict[str, list[str]] = {}
         for alias, v in registry.aliases(client, name).items():
             by_version.setdefault(v, []).append(alias)
-        table = Table(
-            title=f"{name} at {uri}",
-            title_justify="left",
-            box=box.SIMPLE_HEAD,
-            show_edge=False,
-            pad_edge=False,
-            padding=(0, 0),
+        table = compact_table(
+            f"{name} at {uri}",
+            (
+                ("ver", True),
+                ("library", False),
+                ("CV", True),
+                ("bal.acc", True),
+                ("p95 ms", True),
+                ("FA/min", True),
+                ("gates", False),
+                ("aliases", False),
+                ("registered UTC", False),
+            ),
         )
-        for col, right in (
-            ("ver", True),
-            ("library", False),
-            ("CV", True),
-            ("bal.acc", True),
-            ("p95 ms", True),
-            ("FA/min", True),
-            ("gates", False),
-            ("aliases", False),
-            ("registered UTC", False),
-        ):
-            table.add_column(col, justify="right" if right else "left", no_wrap=True)
         for mv in registry.list_versions(client, name):
             tags = dict(mv.tags or {})
             gates = {"true": "pass", "false": "fail"}.get(tags.get("gates_passed", ""), "-")
