@@ -9,7 +9,7 @@ erode_px: 3               # paper: erosion, then dilation, small kernels
 dilate_px: 3
 connectivity: 8
 gap_ridge_px: 3           # cut bright gap ridges at most 2 px wide (0: off); the CM highlight (4-5 px) survives
-gap_ridge_grey: 4         # ... rising this far above their dark sides (on the smoothed image: noise sigma ~0.8) ...
+gap_ridge_grey: 10        # ... rising this far above their dark sides (smoothed: noise sigma ~0.8; a point contact's saddle rises ~7-9) ...
 gap_ridge_min_grey: 0     # ... on pixels brighter than this (a sub-pixel gap peaks below 85: keep 0)
 gap_smooth_sigma_px: 0.7  # the ridge test runs on the grey image smoothed by this Gaussian (0: unsmoothed)
 base_px: [160.0, 210.0]   # where the CM leaves its mount (pixel x, y)

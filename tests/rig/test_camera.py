@@ -99,3 +99,48 @@ def test_frames_decode_in_either_encoding(cfg: SimConfig, rig: Rig, encoding: st
     data = cam.encode(cam.expose(cam.albedo(np.vstack([[0, 0], straight]), []), np.random.default_rng(0)))
     assert data.startswith(b"\x89PNG" if encoding == "png" else b"\xff\xd8")
     assert cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_GRAYSCALE).shape == (240, 320)
+
+
+def _coverage_px(cam: Camera, shapes: list, albedo: float) -> float:
+    """Pixels' worth of ``shapes`` in the reflectance image (an edge pixel counts by its grey)."""
+    nothing = np.array([[0.0, 0.0], [0.0, 1e-4]])  # a CM hidden in the mount
+    empty = cam.albedo(nothing, []).astype(np.float64)
+    img = cam.albedo(nothing, [(s, albedo) for s in shapes]).astype(np.float64)
+    return float(((empty - img) / (255.0 - round(255 * albedo))).sum())
+
+
+def test_shapes_are_drawn_at_their_true_size(cfg: SimConfig, rig: Rig) -> None:
+    """The vision stage's agreement with the simulator's contacts is only
+    meaningful if a gap of g mm in the scene is a gap of 3g px in the image:
+    every outline lands within 0.1 px of the geometry, on average over its
+    length, wherever it falls between pixel centres."""
+    from contactguard.rig.geometry import Capsule, RoundedBox
+
+    cam = Camera(cfg.camera, rig.rod.radius_m, np.random.default_rng(0))
+    k = cfg.camera.px_per_mm * 1e3
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        dx, dy = rng.uniform(0.0, 1.0 / k, 2)
+        r = rng.uniform(4.5e-3, 7e-3)
+        capsule = Capsule((0.01 + dx, 0.04 + dy), (0.02 + dx, 0.05 + dy), r)
+        length = np.hypot(0.01, 0.01)
+        area, perimeter = np.pi * r * r + 2 * r * length, 2 * np.pi * r + 2 * length
+        offset = (_coverage_px(cam, [capsule], 0.25) - area * k * k) / (perimeter * k)
+        assert abs(offset) < 0.1, f"capsule outline {offset:+.3f} px off"
+
+        hx, hy, rr = 6e-3, 4e-3, 2e-3
+        box = RoundedBox((-0.02 + dx, 0.04 + dy), (hx, hy), rng.uniform(0.0, np.pi), rr)
+        area = 4 * hx * hy - (4 - np.pi) * rr * rr
+        perimeter = 4 * (hx - rr) + 4 * (hy - rr) + 2 * np.pi * rr
+        offset = (_coverage_px(cam, [box], 0.33) - area * k * k) / (perimeter * k)
+        assert abs(offset) < 0.1, f"rounded box outline {offset:+.3f} px off"
+
+    # the CM (its highlight given the tube's albedo so only the outline counts)
+    plain = cfg.camera.model_copy(update={"cm_highlight_albedo": cfg.camera.cm_albedo})
+    cam = Camera(plain, rig.rod.radius_m, np.random.default_rng(0))
+    straight = rig.free_points_m[int(np.argmin(np.abs(rig.free_bend_rad)))]
+    img = cam.albedo(np.vstack([[0.0, 0.0], straight]), []).astype(np.float64)
+    tube = round(255 * plain.cm_albedo)
+    for y in (120, 150, 180):
+        width = ((255.0 - img[y]) / (255.0 - tube)).sum()
+        assert abs(width - cfg.rod.outer_diameter_mm * cfg.camera.px_per_mm) < 0.1

@@ -145,20 +145,52 @@ def _gap_scene(gap_px: float, seed: int) -> np.ndarray:
     return np.clip(grey, 0, 255).astype(np.uint8)
 
 
+def _point_contact_scene(gap_px: float, seed: int) -> np.ndarray:
+    """A straight CM beside a round ABS obstacle (27 px across) that meets its
+    side at one point, ``gap_px`` apart (negative: overlapping), drawn 8x finer
+    at true size, blurred (sigma 1), noisy (sigma 2) and JPEG-compressed (85),
+    as the simulator's camera does."""
+    import cv2
+
+    k = 8
+    img = np.full((240 * k, 320 * k), 205.0, np.float32)
+    img[210 * k :, 136 * k : 184 * k] = 45.0  # mount
+    img[105 * k : 210 * k, 151 * k : 169 * k] = 55.0  # CM: pixels 151..168, its edge at x = 168.5
+    r = 13.5
+    centre = np.array([168.5 + gap_px + r, 140.0]) * k + (k - 1) / 2  # pixel centres on the fine grid
+    cv2.circle(img, tuple(int(v) for v in np.round(centre * 16)), int(round(r * k * 16)), 51.0, -1, cv2.LINE_8, 4)
+    grey = cv2.resize(img, (320, 240), interpolation=cv2.INTER_AREA)
+    grey = cv2.GaussianBlur(grey, (0, 0), 1.0) + np.random.default_rng(seed).normal(0, 2, grey.shape).astype(np.float32)
+    ok, buf = cv2.imencode(".jpg", np.clip(grey, 0, 255).astype(np.uint8), [cv2.IMWRITE_JPEG_QUALITY, 85])
+    return cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE)
+
+
 def test_a_sub_pixel_gap_is_clear_and_a_touch_is_a_collision(cfg: VisionConfig) -> None:
     # given a 0.7 px gap, which blur closes below any threshold
     seg = Segmenter.from_config(cfg)
     plain = Segmenter.from_config(cfg.model_copy(update={"gap_ridge_px": 0}))
-    unsmoothed = Segmenter.from_config(cfg.model_copy(update={"gap_smooth_sigma_px": 0.0}))
     for seed in range(5):
         gap = _gap_scene(0.7, seed)
-        # then the plain algorithm joins them, the ridge test on the smoothed image does not
+        # then the plain algorithm joins them, the ridge test does not
         assert plain.label(gap).collision
         assert not seg.label(gap).collision, seed
         # and touching is a collision either way
         assert seg.label(_gap_scene(0.0, seed)).collision
         assert seg.label(_gap_scene(-2.0, seed)).collision
-    # the smoothing is what lets the faint ridge through: unsmoothed, with the
-    # same ridge height, noise cuts the touching pair apart somewhere
-    touching = [unsmoothed.label(_gap_scene(0.0, s)).collision for s in range(5)]
+
+
+def test_a_point_contact_stays_one_region(cfg: VisionConfig) -> None:
+    """A stiff obstacle touches the CM at one point (the simulated ABS
+    indents it by about 0.01 mm): the image keeps a faint bright saddle
+    there, which the gap cut must not take for a gap."""
+    seg = Segmenter.from_config(cfg)
+    unsmoothed = Segmenter.from_config(cfg.model_copy(update={"gap_smooth_sigma_px": 0.0}))
+    seeds = range(30)
+    for seed in seeds:
+        assert seg.label(_point_contact_scene(0.0, seed)).collision, seed
+        assert seg.label(_point_contact_scene(-0.1, seed)).collision, seed
+        assert not seg.label(_point_contact_scene(0.7, seed)).collision, seed
+    # the smoothing is what keeps the saddle whole: on the unsmoothed image,
+    # with the same ridge height, noise cuts some touching pairs apart
+    touching = [unsmoothed.label(_point_contact_scene(g, s)).collision for s in seeds for g in (0.0, -0.1)]
     assert not all(touching)

@@ -7,6 +7,13 @@ bottom centre, obstacles and a hand as filled shapes of their material's
 albedo, the CM as its true-width outline (6 mm) with a metallic highlight
 along its axis. Then optical blur, per-frame gain jitter, sensor noise, and
 JPEG or PNG compression. docs/rig.md lists the pixel geometry and grey levels.
+
+Every shape is drawn at its true size: rendered at ``SUPERSAMPLE`` times the
+resolution without anti-aliasing, then box-averaged down, so an edge pixel's
+grey is the covered fraction (edges within about 0.1 px). OpenCV's
+anti-aliased fill (``LINE_AA``) is not used: it paints a coverage ramp
+outside the polygon and so grows every shape by about 0.66 px, which closes
+a gap between the CM and an obstacle 1.3 px (0.44 mm) too early.
 """
 
 from __future__ import annotations
@@ -17,8 +24,14 @@ import numpy as np
 from contactguard.rig.config import CameraConfig
 from contactguard.rig.geometry import Capsule, RoundedBox, Shape
 
-_SHIFT = 4  # cv2 fixed-point sub-pixel bits: vertices at 1/16 px
+SUPERSAMPLE = 4  # samples per pixel along each axis
+_SHIFT = 4  # cv2 fixed-point sub-pixel bits: vertices at 1/16 of a fine pixel
 _ONE = 1 << _SHIFT
+_SAGITTA_PX = 0.02  # outlines follow arcs to within this
+# cv2's fill (LINE_8) also covers every fine pixel its outline passes through:
+# measured, a shape grows by half a fine pixel all round, so outlines are
+# drawn that much inside
+_INSET_PX = 0.5 / SUPERSAMPLE
 _NOISE_FIELDS = 4
 _NOISE_PAD = 48
 
@@ -36,11 +49,12 @@ class Camera:
         illum = cfg.illumination * (1.0 - cfg.vignetting * r2) + gradient
         # albedo images hold reflectance x 255; this turns them into grey levels
         self._illum = (illum / 255.0).astype(np.float32)
-        self._background = np.full((h, w), 255, np.uint8)
+        self._background = np.full((h * SUPERSAMPLE, w * SUPERSAMPLE), 255, np.uint8)
         bx, by = cfg.base_px
-        half = cfg.mount_width_mm * 0.5 * cfg.px_per_mm
-        mount = np.array([[bx - half, by], [bx + half, by], [bx + half, h + 2], [bx - half, h + 2]])
-        cv2.fillConvexPoly(self._background, self._fixed(mount), _grey(cfg.mount_albedo), cv2.LINE_AA, _SHIFT)
+        half = cfg.mount_width_mm * 0.5 * cfg.px_per_mm - _INSET_PX
+        top = by + _INSET_PX
+        mount = np.array([[bx - half, top], [bx + half, top], [bx + half, h + 2], [bx - half, h + 2]])
+        cv2.fillConvexPoly(self._background, self._fixed(mount), _grey(cfg.mount_albedo), cv2.LINE_8, _SHIFT)
         bank = (_NOISE_FIELDS, h + _NOISE_PAD, w + _NOISE_PAD)
         self._noise = (cfg.noise_grey * rng.standard_normal(bank)).astype(np.float32)
         sigma = cfg.blur_sigma_px
@@ -55,7 +69,9 @@ class Camera:
         return np.stack([c.base_px[0] + xy_m[:, 0] * k, c.base_px[1] - xy_m[:, 1] * k], axis=1)
 
     def _fixed(self, px: np.ndarray) -> np.ndarray:
-        return np.round(px * _ONE).astype(np.int32)
+        """Fixed-point coordinates on the fine grid of pixel coordinates ``px``
+        (a pixel's centre is its integer coordinate on either grid)."""
+        return np.round((px * SUPERSAMPLE + 0.5 * (SUPERSAMPLE - 1)) * _ONE).astype(np.int32)
 
     def mount_outline_m(self) -> np.ndarray:
         """The mount's corners in world metres (4, 2), down to the image's bottom edge."""
@@ -67,7 +83,8 @@ class Camera:
 
     def albedo(self, centreline_m: np.ndarray, shapes: list[tuple[Shape, float]]) -> np.ndarray:
         """Reflectance image (uint8, reflectance x 255, (H, W)) of the CM with
-        centreline ``centreline_m`` (V, 2) (base first) and ``shapes`` (shape, albedo)."""
+        centreline ``centreline_m`` (V, 2) (base first) and ``shapes`` (shape,
+        albedo); an edge pixel holds the area-weighted mean of what covers it."""
         img = self._background.copy()
         k = self.cfg.px_per_mm * 1e3
         for shape, albedo in shapes:
@@ -76,20 +93,21 @@ class Camera:
                 if len(self._outlines) > 64:
                     self._outlines.clear()
                 self._outlines[shape] = self._fixed(self._outline_px(shape, k))
-            cv2.fillPoly(img, [self._outlines[shape]], _grey(albedo), cv2.LINE_AA, _SHIFT)
+            cv2.fillPoly(img, [self._outlines[shape]], _grey(albedo), cv2.LINE_8, _SHIFT)
         px = self.to_px(centreline_m)
-        outline = _tube_outline(px, self.rod_radius_m * k)
-        cv2.fillPoly(img, [self._fixed(outline)], _grey(self.cfg.cm_albedo), cv2.LINE_AA, _SHIFT)
+        outline = _tube_outline(px, self.rod_radius_m * k - _INSET_PX)
+        cv2.fillPoly(img, [self._fixed(outline)], _grey(self.cfg.cm_albedo), cv2.LINE_8, _SHIFT)
         stripe = max(1, int(round(0.5 * self.rod_radius_m * k)))
         cv2.polylines(
-            img, [self._fixed(px[1:-1])], False, _grey(self.cfg.cm_highlight_albedo), stripe, cv2.LINE_AA, _SHIFT
+            img, [self._fixed(px[1:-1])], False, _grey(self.cfg.cm_highlight_albedo), stripe * SUPERSAMPLE,
+            cv2.LINE_8, _SHIFT,
         )
-        return img
+        return cv2.resize(img, (self.cfg.width_px, self.cfg.height_px), interpolation=cv2.INTER_AREA)
 
     def _outline_px(self, shape: Shape, k: float) -> np.ndarray:
         if isinstance(shape, Capsule):
             a, b = self.to_px(np.array([shape.a, shape.b]))
-            return _capsule_outline(a, b, shape.radius_m * k)
+            return _capsule_outline(a, b, shape.radius_m * k - _INSET_PX)
         assert isinstance(shape, RoundedBox)
         return _rounded_box_outline(shape, self)
 
@@ -127,7 +145,13 @@ def _grey(albedo: float) -> int:
     return int(round(255 * albedo))
 
 
-def _arc(centre: np.ndarray, radius: float, start: float, stop: float, n: int) -> np.ndarray:
+def _arc(centre: np.ndarray, radius: float, start: float, stop: float, n: int, px_per_unit: float = 1.0) -> np.ndarray:
+    """At least ``n`` points on an arc, more where the chords would leave it
+    by over ``_SAGITTA_PX`` (``px_per_unit``: pixels per unit of ``radius``)."""
+    r_px = radius * px_per_unit
+    if r_px > _SAGITTA_PX:
+        step = 2.0 * np.arccos(1.0 - _SAGITTA_PX / r_px)
+        n = max(n, int(np.ceil(abs(stop - start) / step)) + 1)
     t = np.linspace(start, stop, n)
     return centre + radius * np.stack([np.cos(t), np.sin(t)], axis=1)
 
@@ -144,15 +168,17 @@ def _capsule_outline(a: np.ndarray, b: np.ndarray, radius: float) -> np.ndarray:
 
 
 def _rounded_box_outline(box: RoundedBox, cam: Camera) -> np.ndarray:
-    hx, hy = box.half_m
-    r = box.radius_m
+    k = cam.cfg.px_per_mm * 1e3
+    inset = _INSET_PX / k
+    hx, hy = box.half_m[0] - inset, box.half_m[1] - inset
+    r = box.radius_m - inset
     cx, cy = hx - r, hy - r
     local = np.vstack(
         [
-            _arc(np.array([cx, cy]), r, 0.0, np.pi / 2, 6),
-            _arc(np.array([-cx, cy]), r, np.pi / 2, np.pi, 6),
-            _arc(np.array([-cx, -cy]), r, np.pi, 1.5 * np.pi, 6),
-            _arc(np.array([cx, -cy]), r, 1.5 * np.pi, 2 * np.pi, 6),
+            _arc(np.array([cx, cy]), r, 0.0, np.pi / 2, 6, k),
+            _arc(np.array([-cx, cy]), r, np.pi / 2, np.pi, 6, k),
+            _arc(np.array([-cx, -cy]), r, np.pi, 1.5 * np.pi, 6, k),
+            _arc(np.array([cx, -cy]), r, 1.5 * np.pi, 2 * np.pi, 6, k),
         ]
     )
     c, s = np.cos(box.angle_rad), np.sin(box.angle_rad)
