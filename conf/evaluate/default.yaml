@@ -6,6 +6,10 @@ gates:
   max_missed_share: 0.2
   max_latency_p95_ms: 1000.0
   min_kind_balanced_accuracy: null
+# choose the winner among the libraries whose out-of-fold predictions on the
+# offline sessions (grouped CV, as in train) pass these gates; all when none
+# does. The unseen sessions are never used to choose.
+cv_gates: true
 events:
   merge_gap_s: 0.2
   min_duration_s: 0.1

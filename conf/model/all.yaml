@@ -3,9 +3,11 @@ libraries: [sklearn_gbm, sklearn_hist, xgboost, lightgbm]
 # 1: the search's fits are small (a few thousand rows), and with 2 threads on
 # 2 shared cores sklearn hist's tune took 121 s instead of 18 s (measured).
 n_threads: 1
-# train: thresholds from out-of-fold probabilities on at most this many rows
-# (null: all). 15000 keeps sklearn GBM's train stage under a minute.
-oof_max_rows: 15000
+# train: thresholds and the out-of-fold figures the winner's choice reads
+# (evaluate.cv_gates) from out-of-fold probabilities on at most this many rows;
+# null: all, which the out-of-fold events need (whole sessions). Subsampled,
+# no event figures are measured and no library passes the out-of-fold gates.
+oof_max_rows: null
 # train: the hysteresis thresholds from the out-of-fold ROC. Youden's J is
 # flat near its top, so "on" is threshold_prefer_on when its J is within
 # threshold_j_tolerance of the best, else the nearest threshold that is.

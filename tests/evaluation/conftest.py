@@ -34,7 +34,10 @@ def make_project(registry_uri: str, tmp_path: Path) -> Callable[..., Path]:
         unseen_sessions().to_parquet(processed / "unseen.parquet", index=False)
         (processed / "dataset.json").write_text(json.dumps({"feature_columns": FEATURES, "channel_names": [], "label": "label"}))
         for lib, spec in libraries.items():
-            train_tiny_model(tmp_path / "models", lib, seed=spec.get("seed", 0), noise_labels=spec.get("noise", False))
+            train_tiny_model(
+                tmp_path / "models", lib, seed=spec.get("seed", 0), noise_labels=spec.get("noise", False),
+                out_of_fold=spec.get("out_of_fold"),
+            )
             tune_report(tmp_path / "reports/tune" / f"{lib}.json", spec["cv"])
         return tmp_path
 

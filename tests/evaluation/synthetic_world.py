@@ -64,11 +64,17 @@ def sha256(path: Path) -> str:
 
 
 def train_tiny_model(
-    out: Path, library: str, seed: int = 0, noise_labels: bool = False, thresholds: dict | None = None
+    out: Path,
+    library: str,
+    seed: int = 0,
+    noise_labels: bool = False,
+    thresholds: dict | None = None,
+    out_of_fold: dict | None = None,
 ) -> tuple[Path, object]:
     """A real GradientBoostingClassifier on offline-like data, written as
     docs/architecture.md's models/<library>/ (model.onnx + metadata.json).
-    ``noise_labels`` trains on random labels: a model that must fail the gates."""
+    ``noise_labels`` trains on random labels: a model that must fail the gates;
+    ``out_of_fold`` is written as the out-of-fold figures train would measure."""
     from skl2onnx import to_onnx
     from skl2onnx.common.data_types import FloatTensorType
     from sklearn.ensemble import GradientBoostingClassifier
@@ -100,7 +106,7 @@ def train_tiny_model(
         "onnx_file": "model.onnx",
         "onnx_sha256": sha256(d / "model.onnx"),
         "thresholds": thresholds or {"on": 0.6, "off": 0.4, "min_hold_s": 0.1},
-        "cv": {},
+        "cv": {} if out_of_fold is None else {"out_of_fold": out_of_fold},
     }
     (d / "metadata.json").write_text(json.dumps(meta))
     return d, clf

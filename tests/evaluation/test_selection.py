@@ -10,7 +10,7 @@ import pytest
 
 from contactguard.errors import ContactguardError
 from contactguard.evaluation.config import GatesConfig
-from contactguard.evaluation.selection import CvScore, choose_winner, gate_failures, read_cv_score
+from contactguard.evaluation.selection import CvScore, choose_winner, cv_gate_failures, gate_failures, read_cv_score
 
 GOOD = {
     "overall": {"balanced_accuracy": 0.93, "false_alarms_per_min": 0.5, "missed_share": 0.05, "latency_p95_ms": 300.0},
@@ -58,6 +58,24 @@ def test_winner_is_the_best_cv_score_ties_to_smaller_spread_then_faster_fit() ->
     tied = [score("a", 0.95), score("b", 0.95)]
     assert choose_winner(tied, {"a": 10.0, "b": 2.0}).library == "b"
     assert choose_winner(tied).library == "a"
+
+
+def test_only_eligible_libraries_can_win_unless_none_is() -> None:
+    scores = [score("a", 0.90), score("b", 0.95), score("c", 0.93)]
+    assert choose_winner(scores, eligible={"a", "c"}).library == "c"
+    assert choose_winner(scores, eligible=set()).library == "b"
+    assert choose_winner(scores, eligible=None).library == "b"
+
+
+def test_out_of_fold_gates_read_the_training_metadata() -> None:
+    gates = GatesConfig()
+    assert cv_gate_failures({"cv": {"out_of_fold": GOOD["overall"]}}, gates) == []
+    noisy = GOOD["overall"] | {"false_alarms_per_min": 3.5}
+    assert cv_gate_failures({"cv": {"out_of_fold": noisy}}, gates) == ["false alarms per minute 3.5 > 2"]
+    # a model trained on subsampled rows has no out-of-fold events: not a pass
+    for meta in ({"cv": {"out_of_fold": None}}, {"cv": {}}, {}):
+        (failure,) = cv_gate_failures(meta, gates)
+        assert "not measured" in failure and "oof_max_rows" in failure
 
 
 def test_reports_selecting_by_different_scores_are_refused() -> None:

@@ -97,6 +97,41 @@ def test_winner_becomes_champion_a_failing_winner_only_candidate(
     assert listing.exit_code == 0 and "operator's call" in listing.output
 
 
+def test_a_library_whose_out_of_fold_alarms_fail_the_gates_does_not_win(
+    make_project: Callable[..., Path], capsys: pytest.CaptureFixture[str]
+) -> None:
+    # given: two good models; the one with the better CV score raised 5 false
+    # alarms a minute out of fold, on placements it had not seen
+    quiet = {"balanced_accuracy": 0.95, "false_alarms_per_min": 0.4, "missed_share": 0.0, "latency_p95_ms": 120.0}
+    noisy = quiet | {"false_alarms_per_min": 5.0}
+    make_project({
+        "sklearn_gbm": {"cv": 0.90, "out_of_fold": quiet},
+        "sklearn_hist": {"cv": 0.95, "seed": 1, "out_of_fold": noisy},
+    })
+
+    # when
+    metrics, promo = run_stage()
+
+    # then: the quiet one wins and is champion; the report says why the other could not
+    assert promo["winner"] == "sklearn_gbm" and promo["alias"] == "champion"
+    assert promo["cv_gates"]["eligible"] == ["sklearn_gbm"]
+    assert promo["cv_gates"]["failures_by_library"]["sklearn_hist"] == ["false alarms per minute 5 > 2"]
+    assert (metrics["sklearn_hist"]["cv_gates_passed"], metrics["sklearn_gbm"]["cv_gates_passed"]) == (0, 1)
+    assert metrics["sklearn_hist"]["out_of_fold"]["false_alarms_per_min"] == 5.0
+    assert "sklearn_hist may not win: out of fold, false alarms per minute 5 > 2" in capsys.readouterr().out
+
+
+def test_with_no_library_passing_out_of_fold_the_best_cv_score_wins(make_project: Callable[..., Path]) -> None:
+    noisy = {"balanced_accuracy": 0.95, "false_alarms_per_min": 5.0, "missed_share": 0.0, "latency_p95_ms": 120.0}
+    make_project({
+        "sklearn_gbm": {"cv": 0.90, "out_of_fold": noisy},
+        "sklearn_hist": {"cv": 0.95, "seed": 1},  # no out-of-fold figures: not measured
+    })
+    _, promo = run_stage()
+    assert promo["winner"] == "sklearn_hist" and promo["cv_gates"]["eligible"] == []
+    assert promo["cv_gates"]["failures_by_library"]["sklearn_hist"][0].startswith("out-of-fold figures not measured")
+
+
 def test_summary_before_the_pipeline_ran_is_one_line_saying_what_to_do(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(tmp_path)
     out = CliRunner().invoke(app, ["summary"])

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -52,6 +53,25 @@ def test_model_folder_follows_the_contract(project: Path, offline) -> None:
     model = load_model(d)
     onx = onnx.load(str(d / "model.onnx"))
     np.testing.assert_allclose(onnx_proba(onx, offline.X), model.predict_proba(offline.X), atol=1e-5)
+
+
+def test_train_measures_the_gates_figures_out_of_fold(project: Path, offline) -> None:
+    """Every offline sample predicted by a model that did not see its
+    placement, then the hysteresis and the event matching evaluate uses."""
+    p = _tuned("lightgbm", offline)
+    oof = train.run(p, "lightgbm", offline, log_mlflow=False)["cv"]["out_of_fold"]
+    from contactguard.evaluation.metrics import contact_events
+
+    assert oof["n_samples"] == len(offline.y)
+    contacts = sum(
+        len(contact_events(offline.y[offline.sessions == s], offline.t_ns[offline.sessions == s], p.evaluate.events))
+        for s in set(offline.sessions)
+    )
+    assert contacts >= 2 and oof["n_events"] == contacts and 0.0 <= oof["missed_share"] <= 1.0
+    assert oof["false_alarms_per_min"] >= 0.0 and 0.0 <= oof["balanced_accuracy"] <= 1.0
+    # subsampled rows hold no whole session: no event figures
+    sub = replace(p, model=p.model.model_copy(update={"oof_max_rows": 500}))
+    assert train.run(sub, "lightgbm", offline, log_mlflow=False)["cv"]["out_of_fold"] is None
 
 
 def test_unfaithful_onnx_fails_the_stage_naming_the_library(project: Path, offline, monkeypatch: pytest.MonkeyPatch) -> None:

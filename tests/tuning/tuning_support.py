@@ -10,6 +10,7 @@ from typing import Any
 import yaml
 
 from contactguard.config import MlflowConfig
+from contactguard.evaluation.config import EvaluateConfig
 from contactguard.learners.config import ModelConfig
 from contactguard.tuning.config import CVConfig, TuneConfig
 
@@ -23,6 +24,7 @@ class StageParams:
     cv: CVConfig
     model: ModelConfig
     tune: TuneConfig
+    evaluate: EvaluateConfig
 
 
 def tiny_tune(**overrides: Any) -> TuneConfig:
@@ -50,4 +52,5 @@ def stage_params(libraries: list[str] | None = None, **tune_overrides: Any) -> S
         cv=CVConfig.model_validate(cv),
         model=ModelConfig.model_validate(model),
         tune=tiny_tune(**tune_overrides),
+        evaluate=EvaluateConfig.model_validate(yaml.safe_load((ROOT / "conf/evaluate/default.yaml").read_text())),
     )

@@ -35,6 +35,11 @@ class EventsConfig(Section):
 class EvaluateConfig(Section):
     gates: GatesConfig = GatesConfig()
     events: EventsConfig = EventsConfig()
+    # the winner is the best cross-validated score among the libraries whose
+    # out-of-fold (grouped) predictions on the offline sessions pass the gates
+    # (metadata.json cv.out_of_fold); all of them when none does. The unseen
+    # sessions still only gate. false: the best score, whatever its events.
+    cv_gates: bool = True
     # sample-level accuracy, balanced accuracy and F1 threshold the probability here
     # (the classifier's own decision, as in the paper); event metrics use the
     # model's hysteresis thresholds from its metadata.json

@@ -159,6 +159,38 @@ def evaluate_model(
     return evaluate_traces(library, thresholds, traces_for(table, probability, thresholds), cfg)
 
 
+def out_of_fold_metrics(
+    sessions: np.ndarray,
+    t_ns: np.ndarray,
+    label: np.ndarray,
+    probability: np.ndarray,
+    thresholds: Thresholds,
+    cfg: EvaluateConfig,
+) -> dict[str, float] | None:
+    """The ``overall`` block of :func:`evaluate_traces` for out-of-fold
+    probabilities of the offline sessions (each row predicted by a model that
+    did not see its placement), against the vision labels: the figures the
+    gates read, measured without the unseen sessions."""
+    sessions = np.asarray(sessions)
+    traces = []
+    for sid in np.unique(sessions):
+        idx = np.flatnonzero(sessions == sid)
+        idx = idx[np.argsort(t_ns[idx], kind="stable")]
+        t, p = np.asarray(t_ns[idx], dtype=np.int64), np.asarray(probability[idx], dtype=np.float64)
+        traces.append(
+            SessionTrace(
+                session_id=str(sid),
+                material="offline",
+                t_ns=t,
+                probability=p,
+                decision=apply_hysteresis(p, t, thresholds),
+                label=np.asarray(label[idx], dtype=np.int8),
+                ground_truth=None,
+            )
+        )
+    return _block(traces, _vision, cfg)
+
+
 def label_quality(table: pd.DataFrame, cfg: EvaluateConfig) -> dict[str, dict] | None:
     """The vision labels measured against the simulator's ground truth.
 

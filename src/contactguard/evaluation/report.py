@@ -25,6 +25,7 @@ class LibraryResult:
     failures: list[str]
     version: str | None = None
     reused: bool = False
+    cv_failures: list[str] = field(default_factory=list)  # the gates on its out-of-fold figures
 
     @property
     def library(self) -> str:
@@ -89,11 +90,15 @@ def metrics_document(
             "fit_time_s": float(r.metadata.get("fit_time_s", math.nan)),
             "thresholds": r.evaluation.thresholds.to_dict(),
             "gates_passed": not r.failures,
+            "cv_gates_passed": not r.cv_failures,
             "winner": r.library == decision.winner,
             "champion": r.version is not None and r.version == decision.champion_version,
             "version": int(r.version) if r.version else math.nan,
         }
         entry |= r.evaluation.metrics
+        oof = (r.metadata.get("cv") or {}).get("out_of_fold")
+        if oof:
+            entry["out_of_fold"] = oof
         doc[r.library] = entry
     if label_quality is not None:
         doc["vision_labels"] = label_quality
@@ -121,6 +126,11 @@ def promotion_document(decision: Decision, results: list[LibraryResult], cfg: Ev
         "versions": {r.library: r.version for r in results},
         "failures_by_library": {r.library: r.failures for r in results},
         "gates": cfg.gates.model_dump(),
+        "cv_gates": {
+            "enabled": cfg.cv_gates,
+            "eligible": [r.library for r in results if not r.cv_failures] if cfg.cv_gates else [r.library for r in results],
+            "failures_by_library": {r.library: r.cv_failures for r in results},
+        },
     }
 
 
@@ -242,6 +252,14 @@ def model_card(
     other = {k: v for k, v in chosen.items() if k != result.cv.select_by and isinstance(v, dict) and "mean" in v}
     for k, v in other.items():
         lines.append(f"Also reported ({k}): {_f(v.get('mean'), '.4f')} ± {_f(v.get('std'), '.4f')}.")
+    oof = (meta.get("cv") or {}).get("out_of_fold")
+    if oof:
+        lines.append(
+            "Out of fold (each offline sample predicted by a model that did not see its placement, with the "
+            f"hysteresis below): balanced accuracy {_f(oof.get('balanced_accuracy'))}, "
+            f"{_f(oof.get('false_alarms_per_min'), '.2f')} false alarms per minute, "
+            f"{_f(oof.get('n_missed'), '.0f')} of {_f(oof.get('n_events'), '.0f')} contacts missed."
+        )
     th = ev.thresholds
     lines += [
         "",
@@ -271,12 +289,16 @@ def model_card(
         "## Libraries compared",
         "",
         *_table(
-            ["library", "version", f"CV ({result.cv.select_by})", "bal. acc.", "latency p95 (ms)", "false alarms/min", "fit (s)", "gates"],
+            [
+                "library", "version", f"CV ({result.cv.select_by})", "out-of-fold false alarms/min",
+                "bal. acc.", "latency p95 (ms)", "false alarms/min", "fit (s)", "gates",
+            ],
             [
                 [
                     r.library,
                     str(r.version or "n/a"),
                     _f(r.cv.mean, ".4f"),
+                    _f(((r.metadata.get("cv") or {}).get("out_of_fold") or {}).get("false_alarms_per_min"), ".2f"),
                     _f(r.evaluation.metrics["overall"].get("balanced_accuracy")),
                     _f(r.evaluation.metrics["overall"].get("latency_p95_ms"), ".0f"),
                     _f(r.evaluation.metrics["overall"].get("false_alarms_per_min"), ".2f"),
@@ -291,8 +313,13 @@ def model_card(
         "",
         *_table(["gate", "value"], [[k, _f(v, "g") if v is not None else "off"] for k, v in cfg.gates.model_dump().items()]),
         "",
-        "The winner is the library with the best cross-validated score; it becomes champion only if it passes "
-        "every gate on the unseen sessions, else candidate.",
+        (
+            "The winner is the library with the best cross-validated score among those whose out-of-fold "
+            "figures pass these gates (among all when none does); "
+            if cfg.cv_gates
+            else "The winner is the library with the best cross-validated score; "
+        )
+        + "it becomes champion only if it passes every gate on the unseen sessions, else candidate.",
         "",
     ]
     if label_quality:

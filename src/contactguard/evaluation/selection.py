@@ -1,9 +1,12 @@
 """Which library wins, and whether it may ship.
 
-The winner is chosen on the cross-validated score from tuning alone
-(``reports/tune/<library>.json``: ``chosen[select_by]["mean"]``); the unseen
-sessions are never used to choose, only to gate: the winner becomes
-``champion`` only when its unseen figures pass every configured gate.
+The winner is chosen on the offline data alone: the best cross-validated
+score from tuning (``reports/tune/<library>.json``: ``chosen[select_by]["mean"]``)
+among the libraries whose out-of-fold predictions (grouped, from train:
+``metadata.json`` ``cv.out_of_fold``) pass the gates, or among all when none
+does (``evaluate.cv_gates``). The unseen sessions are never used to choose,
+only to gate: the winner becomes ``champion`` only when its unseen figures
+pass every configured gate.
 """
 
 from __future__ import annotations
@@ -51,11 +54,16 @@ def read_cv_score(path: str | Path, library: str) -> CvScore:
     return CvScore(library, str(select_by), mean, float(std) if std is not None else None, report)
 
 
-def choose_winner(scores: list[CvScore], fit_time_s: dict[str, float] | None = None) -> CvScore:
-    """Highest cross-validated mean; ties go to the smaller spread, then the
-    faster fit, then the order of ``model.libraries``."""
+def choose_winner(
+    scores: list[CvScore], fit_time_s: dict[str, float] | None = None, eligible: set[str] | None = None
+) -> CvScore:
+    """Highest cross-validated mean among the ``eligible`` libraries (all when
+    None or when none of them is scored); ties go to the smaller spread, then
+    the faster fit, then the order of ``model.libraries``."""
     if not scores:
         raise ContactguardError("no trained library to choose from; check model.libraries in conf/model")
+    if eligible is not None:
+        scores = [s for s in scores if s.library in eligible] or scores
     kinds = {s.select_by for s in scores}
     if len(kinds) > 1:
         raise ContactguardError(
@@ -76,6 +84,15 @@ def choose_winner(scores: list[CvScore], fit_time_s: dict[str, float] | None = N
 
 def _fmt(x: float) -> str:
     return f"{x:.3g}"
+
+
+def cv_gate_failures(metadata: dict[str, Any], gates: GatesConfig) -> list[str]:
+    """:func:`gate_failures` of a trained model's out-of-fold figures
+    (``metadata["cv"]["out_of_fold"]``); not measured fails every gate."""
+    oof = (metadata.get("cv") or {}).get("out_of_fold")
+    if not oof:
+        return ["out-of-fold figures not measured (set model.oof_max_rows: null and rerun train)"]
+    return gate_failures({"overall": oof}, gates)
 
 
 def gate_failures(metrics: dict[str, Any], gates: GatesConfig) -> list[str]:

@@ -16,7 +16,7 @@ from contactguard.evaluation.evaluate import check_unseen, evaluate_model, label
 from contactguard.evaluation.models import load_trained
 from contactguard.evaluation.publish import decide, numeric_metrics, register_results
 from contactguard.evaluation.report import LibraryResult, metrics_document, model_card, promotion_document
-from contactguard.evaluation.selection import choose_winner, gate_failures, read_cv_score
+from contactguard.evaluation.selection import choose_winner, cv_gate_failures, gate_failures, read_cv_score
 from contactguard.io import atomic_path, write_json_atomically, write_text_atomically
 from contactguard.tracking import registry
 from contactguard.tracking.runs import git_commit, stage_run
@@ -41,10 +41,22 @@ def main() -> None:
     for lib, model in models.items():
         ev = evaluate_model(unseen, lib, model.probabilities, model.thresholds, cfg)
         cv = read_cv_score(paths.tune_report(lib), lib)
-        results.append(LibraryResult(ev, cv, model.metadata, gate_failures(ev.metrics, cfg.gates)))
+        results.append(
+            LibraryResult(
+                ev, cv, model.metadata, gate_failures(ev.metrics, cfg.gates),
+                cv_failures=cv_gate_failures(model.metadata, cfg.gates),
+            )
+        )
+    eligible = {r.library for r in results if not r.cv_failures} if cfg.cv_gates else None
     winner = choose_winner(
-        [r.cv for r in results], {r.library: float(r.metadata.get("fit_time_s", "inf")) for r in results}
+        [r.cv for r in results], {r.library: float(r.metadata.get("fit_time_s", "inf")) for r in results}, eligible
     ).library
+    if eligible is not None:
+        for r in results:
+            if r.cv_failures:
+                print(f"{r.library} may not win: out of fold, {'; '.join(r.cv_failures)}")
+        if not eligible:
+            print("no library passes the gates out of fold; the winner is the best cross-validated score")
     labels = label_quality(unseen, cfg)
 
     evals = [r.evaluation for r in results]

@@ -22,6 +22,7 @@ from contactguard import paths
 from contactguard.config import load_params
 from contactguard.decision import choose_thresholds
 from contactguard.errors import ModelError
+from contactguard.evaluation.evaluate import out_of_fold_metrics
 from contactguard.io import atomic_path, sha256_file, write_json_atomically
 from contactguard.learners import METADATA_FILE, ONNX_FILE, build
 from contactguard.learners.base import Knobs, Learner
@@ -29,6 +30,9 @@ from contactguard.learners.onnx_export import PARITY_ATOL, check_parity, onnx_pr
 from contactguard.stages.tune import DATASET_JSON, StageParams, check_library
 from contactguard.tuning.cv import grouped
 from contactguard.tuning.data import OfflineData, load_offline, sample_rows
+
+
+OOF_LOGGED = ("balanced_accuracy", "false_alarms_per_min", "missed_share", "latency_median_ms", "latency_p95_ms")
 
 
 def read_tune_report(library: str, path: Path | None = None) -> dict[str, Any]:
@@ -64,6 +68,11 @@ def fit_model(params: StageParams, library: str, data: OfflineData, report: dict
         oof.y, p_oof, gap=m.threshold_gap, prefer_on=m.threshold_prefer_on, j_tolerance=m.threshold_j_tolerance
     )
     oof_accuracy = float(np.mean((p_oof >= 0.5) == oof.y))
+    # the gates' figures (events need every sample of a session in time order)
+    whole = len(oof.y) == len(data.y) and oof.sessions is not None and oof.t_ns is not None
+    oof_metrics = (
+        out_of_fold_metrics(oof.sessions, oof.t_ns, oof.y, p_oof, thresholds, params.evaluate) if whole else None
+    )
 
     learner = build(library, knobs, seed=params.seed, n_threads=params.model.n_threads)
     t0 = time.perf_counter()
@@ -103,6 +112,8 @@ def fit_model(params: StageParams, library: str, data: OfflineData, report: dict
                 "kfold": {k: report["chosen"]["kfold"][k] for k in ("mean", "std")},
                 "oof_grouped_accuracy": oof_accuracy,
                 "oof_rows": int(len(oof.y)),
+                # null when model.oof_max_rows subsamples (no whole sessions to cut events from)
+                "out_of_fold": oof_metrics,
             },
         }
         write_json_atomically(metadata, tmp / METADATA_FILE)
@@ -173,8 +184,10 @@ def run(params: StageParams, library: str, data: OfflineData, log_mlflow: bool =
     ):
         learner, metadata = fit_model(params, library, data, report, target)
         mlflow.log_params({f"native.{k}": v for k, v in metadata["native_params"].items()})
+        oof = metadata["cv"]["out_of_fold"] or {}
         mlflow.log_metrics(
-            {
+            {f"oof_{k}": v for k, v in oof.items() if k in OOF_LOGGED}
+            | {
                 "fit_time_s": metadata["fit_time_s"],
                 "cv_score": metadata["cv"]["score"],
                 "oof_grouped_accuracy": metadata["cv"]["oof_grouped_accuracy"],

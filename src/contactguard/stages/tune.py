@@ -17,6 +17,7 @@ from typing import Any, Protocol
 from contactguard import paths
 from contactguard.config import MlflowConfig, load_params
 from contactguard.errors import ConfigError
+from contactguard.evaluation.config import EvaluateConfig
 from contactguard.io import atomic_path, write_json_atomically, write_text_atomically
 from contactguard.tuning import report as tune_report
 from contactguard.tuning.backends import executor
@@ -39,6 +40,7 @@ class StageParams(Protocol):
     cv: CVConfig
     model: ModelConfig
     tune: TuneConfig
+    evaluate: EvaluateConfig  # train: the events and sample threshold of the out-of-fold figures
 
 
 def curves_csv(library: str) -> Path:

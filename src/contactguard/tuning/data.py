@@ -30,13 +30,20 @@ class OfflineData:
     spec: dict[str, Any]  # dataset.json
     data_hash: str  # sha256 of offline.parquet
     path: Path
+    # where each row comes from, for event metrics (None when the table has no such columns)
+    sessions: np.ndarray | None = None  # session_id per row
+    t_ns: np.ndarray | None = None  # int64 sample time per row
 
     @property
     def feature_columns(self) -> list[str]:
         return list(self.spec["feature_columns"])
 
     def subset(self, rows: np.ndarray) -> OfflineData:
-        return OfflineData(self.X[rows], self.y[rows], self.groups[rows], self.spec, self.data_hash, self.path)
+        return OfflineData(
+            self.X[rows], self.y[rows], self.groups[rows], self.spec, self.data_hash, self.path,
+            None if self.sessions is None else self.sessions[rows],
+            None if self.t_ns is None else self.t_ns[rows],
+        )
 
 
 def read_spec(path: str | Path) -> dict[str, Any]:
@@ -73,7 +80,12 @@ def from_frame(df: pd.DataFrame, spec: dict[str, Any], source: str = "offline", 
     y = df[label].to_numpy().astype(np.int32)
     if set(np.unique(y).tolist()) - {0, 1}:
         raise DatasetError(f"{source}: column {label!r} must hold 0/1")
-    return OfflineData(X, y, df[group].astype(str).to_numpy(), spec, data_hash, Path(source))
+    timed = {"session_id", "t_ns"} <= set(df.columns)
+    return OfflineData(
+        X, y, df[group].astype(str).to_numpy(), spec, data_hash, Path(source),
+        df["session_id"].astype(str).to_numpy() if timed else None,
+        df["t_ns"].to_numpy(dtype=np.int64) if timed else None,
+    )
 
 
 def load_offline(parquet: str | Path, spec_path: str | Path | None = None) -> OfflineData:
@@ -83,7 +95,7 @@ def load_offline(parquet: str | Path, spec_path: str | Path | None = None) -> Of
     spec = read_spec(spec_path or p.parent / DATASET_JSON)
     df = pd.read_parquet(p)
     data = from_frame(df, spec, str(p), file_sha256(p))
-    return OfflineData(data.X, data.y, data.groups, spec, data.data_hash, p)
+    return OfflineData(data.X, data.y, data.groups, spec, data.data_hash, p, data.sessions, data.t_ns)
 
 
 def sample_rows(n_rows: int, max_rows: int | None, seed: int) -> np.ndarray:
