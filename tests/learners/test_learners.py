@@ -170,3 +170,21 @@ def test_onnx_agrees_when_splits_fall_between_neighbouring_float32_values(librar
     y = ((steps[:, 0] % 7 < 3) ^ (steps[:, 1] % 5 < 2)).astype(int)
     learner = build(library, Knobs(n_estimators=30, max_depth=4, learning_rate=0.5), seed=0).fit(X, y)
     assert check_parity(library, learner.predict_proba(X), onnx_proba(learner.to_onnx(), X)) <= 1e-5
+
+
+@pytest.mark.parametrize("library", ["sklearn_hist", "xgboost", "lightgbm"])
+def test_many_fast_rounds_on_nearly_separable_data_do_not_diverge(library: str) -> None:
+    """The paper's grid goes to 500 trees at learning rate 1. Once most samples
+    are classified with near certainty their hessians vanish; without leaf
+    regularisation the Newton step explodes (sklearn's HistGradientBoosting
+    with its default l2_regularization=0 gave raw scores near 1e6 and 69 %
+    held-out accuracy here)."""
+    from contactguard.tuning.data import from_frame
+    from contactguard.tuning.synthetic import make_offline
+
+    data = from_frame(*make_offline(n_placements=4, duration_s=20.0, seed=3))
+    X, y = data.X, data.y
+    knobs = Knobs(n_estimators=300, max_depth=3, learning_rate=1.0, max_features="all", subsample=1.0)
+    learner = build(library, knobs, seed=0, n_threads=1).fit(X[::2], y[::2])
+    accuracy = np.mean((learner.predict_proba(X[1::2]) >= 0.5) == y[1::2])
+    assert accuracy > 0.95

@@ -6,6 +6,14 @@ Knob mapping: ``n_estimators`` -> ``max_iter``; ``max_depth`` as given with
 none: HistGradientBoostingClassifier has no row bagging, so configurations
 that differ only in ``subsample`` are the same model here (the report says
 so). Early stopping is off so that every configuration runs its iterations.
+
+``l2_regularization = 1`` (XGBoost's default ``lambda``; sklearn's default
+is 0): without it a leaf whose samples the model already classifies with
+near certainty has a hessian near zero, and its Newton step -G/H explodes.
+Measured on the default offline data (500 iterations, depth 3, lr 0.2,
+shuffled 4-fold): raw scores up to 8e5 and 99.38 % ± 0.22 with all
+features, 92.1 % ± 12.9 with log2; with it, 99.54 % ± 0.04
+and 99.54 % ± 0.03, raw scores within ±23.
 """
 
 from __future__ import annotations
@@ -17,6 +25,9 @@ import numpy as np
 
 from contactguard.learners._sklearn import SklearnLearner
 from contactguard.learners.base import feature_fraction
+
+
+L2_REGULARIZATION = 1.0
 
 
 class SklearnHist(SklearnLearner):
@@ -34,6 +45,7 @@ class SklearnHist(SklearnLearner):
             "learning_rate": k.learning_rate,
             "max_features": feature_fraction(k.max_features, n_features),
             "early_stopping": False,
+            "l2_regularization": L2_REGULARIZATION,
             "random_state": self.seed,
         }
 
