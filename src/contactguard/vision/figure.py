@@ -72,7 +72,7 @@ def render(
     if ncols == 0:
         return None
     data = {(str(s), int(i)): d for s, i, d in zip(frames["session_id"], frames["frame_index"], frames["data"])}
-    fig, axes = plt.subplots(2, ncols, figsize=(2.6 * ncols, 4.6), squeeze=False)
+    fig, axes = plt.subplots(2, ncols, figsize=(2.6 * ncols, 5.4), squeeze=False)
     for r, (title, picked) in enumerate(rows):
         for c in range(ncols):
             ax = axes[r][c]
