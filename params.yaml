@@ -173,7 +173,7 @@ vision:
   dilate_px: 3
   connectivity: 8
   gap_ridge_px: 3
-  gap_ridge_grey: 4
+  gap_ridge_grey: 10
   gap_ridge_min_grey: 0
   gap_smooth_sigma_px: 0.7
   base_px:
@@ -224,7 +224,7 @@ model:
   - xgboost
   - lightgbm
   n_threads: 1
-  oof_max_rows: 15000
+  oof_max_rows: null
   threshold_prefer_on: 0.6
   threshold_j_tolerance: 0.01
   threshold_gap: 0.2
@@ -273,6 +273,7 @@ evaluate:
     max_missed_share: 0.2
     max_latency_p95_ms: 1000.0
     min_kind_balanced_accuracy: null
+  cv_gates: true
   events:
     merge_gap_s: 0.2
     min_duration_s: 0.1
