@@ -32,7 +32,7 @@ from contactguard.io import write_json_atomically
 from contactguard.rig.geometry import Shape
 from contactguard.rig.kernel import ABSENT, shape_from_row
 from contactguard.rig.scenarios import SessionPlan, build_rig, plan_sessions
-from contactguard.rig.simulator import _streams, solve_plan
+from contactguard.rig.simulator import sample_times, session_streams, solve_plan
 
 OUT = paths.REPORTS / "analysis" / "label_resolution.json"
 GAP_EDGES_PX = np.array([-np.inf, 0.0, 0.1, 0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 5.0, np.inf])
@@ -51,16 +51,11 @@ def surface_gap_m(centreline_m: np.ndarray, rod_radius_m: float, shape: Shape) -
 
 
 def frame_gaps(plan: SessionPlan, params, rig) -> pd.DataFrame:
-    """The true gap (px) and contact at each camera frame of ``plan``; the
-    times are drawn as ``simulator.simulate_session`` draws them."""
+    """The true gap (px) and contact at each camera frame of ``plan``, solved
+    at the times and in the order ``simulator.simulate_session`` solves them."""
     cfg = params.sim
-    rng = _streams(plan.seed)
-    fbg_rate, cam_rate = cfg.fbg.rate_hz, cfg.camera.rate_hz
-    n_fbg = int(round(plan.duration_s * fbg_rate))
-    t_fbg = np.arange(n_fbg) * (int(round(1e9 / fbg_rate)) * 1e-9)
-    phase = rng["camera"].uniform(0.0, 1.0 / cam_rate)
-    n_cam = int(np.floor((plan.duration_s - phase) * cam_rate))
-    t_cam = phase + np.arange(n_cam) / cam_rate
+    t_fbg, t_cam = sample_times(plan, cfg, session_streams(plan.seed)["camera"])
+    n_fbg, n_cam = len(t_fbg), len(t_cam)
     solved = solve_plan(plan, cfg, rig, np.concatenate([t_fbg, t_cam]))
     zero = np.zeros((1, 2))
     px_per_m = cfg.camera.px_per_mm * 1e3

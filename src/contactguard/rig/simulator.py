@@ -57,7 +57,8 @@ class SessionStats:
         return dict(self.__dict__)
 
 
-def _streams(seed: int) -> dict[str, np.random.Generator]:
+def session_streams(seed: int) -> dict[str, np.random.Generator]:
+    """The independent random streams of one session (clock, fbg, temperature, camera, motors)."""
     names = ("clock", "fbg", "temperature", "camera", "motors")
     return {n: np.random.default_rng(s) for n, s in zip(names, np.random.SeedSequence(seed).spawn(len(names)))}
 
@@ -141,17 +142,25 @@ def solve_plan(plan: SessionPlan, cfg: SimConfig, rig: Rig, times_s: np.ndarray)
     )
 
 
-def simulate_session(plan: SessionPlan, cfg: SimConfig, rig: Rig, ordinal: int = 0) -> tuple[Session, SessionStats]:
-    """One session of ``plan`` on ``rig``; ``ordinal`` places it on the device clock."""
-    rng = _streams(plan.seed)
-    rod, sensor = rig.rod, rig.sensor
+def sample_times(plan: SessionPlan, cfg: SimConfig, camera_rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """The session's FBG sample times and camera exposure times (s from its
+    start); the camera's phase is the first draw from ``camera_rng``."""
     fbg_rate, cam_rate = cfg.fbg.rate_hz, cfg.camera.rate_hz
     n_fbg = int(round(plan.duration_s * fbg_rate))
-    fbg_period_ns = int(round(1e9 / fbg_rate))
-    t_fbg = np.arange(n_fbg) * (fbg_period_ns * 1e-9)
-    phase = rng["camera"].uniform(0.0, 1.0 / cam_rate)
+    t_fbg = np.arange(n_fbg) * (int(round(1e9 / fbg_rate)) * 1e-9)
+    phase = camera_rng.uniform(0.0, 1.0 / cam_rate)
     n_cam = int(np.floor((plan.duration_s - phase) * cam_rate))
-    t_cam = phase + np.arange(n_cam) / cam_rate
+    return t_fbg, phase + np.arange(n_cam) / cam_rate
+
+
+def simulate_session(plan: SessionPlan, cfg: SimConfig, rig: Rig, ordinal: int = 0) -> tuple[Session, SessionStats]:
+    """One session of ``plan`` on ``rig``; ``ordinal`` places it on the device clock."""
+    rng = session_streams(plan.seed)
+    rod, sensor = rig.rod, rig.sensor
+    fbg_rate = cfg.fbg.rate_hz
+    fbg_period_ns = int(round(1e9 / fbg_rate))
+    t_fbg, t_cam = sample_times(plan, cfg, rng["camera"])
+    n_fbg = len(t_fbg)
 
     times = np.concatenate([t_fbg, t_cam])
     u_left, u_right = rod.strokes_m(command_profile(plan.strokes, times))
@@ -210,7 +219,7 @@ def simulate_session(plan: SessionPlan, cfg: SimConfig, rig: Rig, ordinal: int =
         placement_id=plan.placement_id,
         channel_names=list(sensor.channel_names),
         fbg_rate_hz=float(fbg_rate),
-        camera_rate_hz=float(cam_rate),
+        camera_rate_hz=float(cfg.camera.rate_hz),
         motor_names=list(MOTOR_NAMES),
         seed=int(plan.seed),
         extra=_extra(plan, cfg, rig, clock),
