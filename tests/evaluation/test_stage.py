@@ -119,6 +119,9 @@ def test_a_library_whose_out_of_fold_alarms_fail_the_gates_does_not_win(
     assert (metrics["sklearn_hist"]["cv_gates_passed"], metrics["sklearn_gbm"]["cv_gates_passed"]) == (0, 1)
     assert metrics["sklearn_hist"]["out_of_fold"]["false_alarms_per_min"] == 5.0
     assert "sklearn_hist may not win: out of fold, false alarms per minute 5 > 2" in capsys.readouterr().out
+    out = CliRunner().invoke(app, ["summary"])
+    assert out.exit_code == 0, out.output
+    assert "sklearn_gbm 0.40, sklearn_hist 5.00; may win: sklearn_gbm" in " ".join(out.output.split())
 
 
 def test_with_no_library_passing_out_of_fold_the_best_cv_score_wins(make_project: Callable[..., Path]) -> None:

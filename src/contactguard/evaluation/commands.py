@@ -102,6 +102,17 @@ def register(app: typer.Typer) -> None:
             markup=False,
             highlight=False,
         )
+        cv_gates = (promotion or {}).get("cv_gates") or {}
+        if cv_gates.get("enabled"):
+            oof = {lib: (m.get("out_of_fold") or {}).get("false_alarms_per_min") for lib, m in libraries(metrics).items()}
+            eligible = cv_gates.get("eligible") or []
+            console.print(
+                "out of fold (offline, each placement unseen), FA/min: "
+                + ", ".join(f"{lib} {_fmt(v, '.2f')}" for lib, v in oof.items())
+                + (f"; may win: {', '.join(eligible)}" if eligible else "; none passes the gates, so the best CV wins"),
+                markup=False,
+                highlight=False,
+            )
         champion = metrics.get("registry", {}).get("champion_version")
         if promotion:
             console.print(promotion.get("message", ""), markup=False, highlight=False)
