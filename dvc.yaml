@@ -107,10 +107,15 @@ stages:
       - src/contactguard/learners
       - src/contactguard/tuning
       - src/contactguard/stages/train.py
+      - src/contactguard/decision.py
+      - src/contactguard/evaluation/evaluate.py
+      - src/contactguard/evaluation/metrics.py
     params:
       - seed
       - cv
       - model
+      - evaluate.events
+      - evaluate.sample_threshold
     outs:
       - models/${item.library}:
           persist: true
