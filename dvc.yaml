@@ -108,6 +108,7 @@ stages:
       - src/contactguard/tuning
       - src/contactguard/stages/train.py
       - src/contactguard/decision.py
+      - src/contactguard/evaluation/config.py
       - src/contactguard/evaluation/evaluate.py
       - src/contactguard/evaluation/metrics.py
     params:

@@ -177,8 +177,8 @@ def test_many_fast_rounds_on_nearly_separable_data_do_not_diverge(library: str) 
     """The paper's grid goes to 500 trees at learning rate 1. Once most samples
     are classified with near certainty their hessians vanish; without leaf
     regularisation the Newton step explodes (sklearn's HistGradientBoosting
-    with its default l2_regularization=0 gave raw scores near 1e6 and 69 %
-    held-out accuracy here)."""
+    with its default l2_regularization=0 gave 88 % held-out accuracy here,
+    98 % with 1)."""
     from contactguard.tuning.data import from_frame
     from contactguard.tuning.synthetic import make_offline
 

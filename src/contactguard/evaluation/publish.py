@@ -1,9 +1,11 @@
 """Register every evaluated model and decide the aliases.
 
 Every trained model becomes a version of one registered model, tagged with
-its cross-validated score and its unseen figures. The winner (best CV score)
-gets ``champion`` when it passes the gates, else ``candidate``; a failing
-winner never displaces the champion.
+its cross-validated score, its out-of-fold and its unseen figures. The
+winner (best CV score among the libraries that pass the gates out of fold,
+``evaluation.selection``) gets ``champion`` when it passes the gates on the
+unseen sessions, else ``candidate``; a failing winner never displaces the
+champion.
 """
 
 from __future__ import annotations
@@ -59,11 +61,17 @@ def version_tags(r: LibraryResult, commit: str | None) -> dict[str, Any]:
         "thresholds": r.evaluation.thresholds.to_dict(),
         "gates_passed": "true" if not r.failures else "false",
         "gate_failures": "; ".join(r.failures) or "none",
+        "cv_gates_passed": "true" if not r.cv_failures else "false",
+        "cv_gate_failures": "; ".join(r.cv_failures) or "none",
         "evaluated_at": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
     }
     for key in TAGGED:
         if key in overall:
             tags[f"unseen.{key}"] = overall[key]
+    oof = (r.metadata.get("cv") or {}).get("out_of_fold") or {}
+    for key in TAGGED:
+        if key in oof:
+            tags[f"out_of_fold.{key}"] = oof[key]
     for kind, block in r.evaluation.metrics["by_kind"].items():
         if "balanced_accuracy" in block:
             tags[metric_key(f"unseen.{kind}.balanced_accuracy")] = block["balanced_accuracy"]
@@ -101,7 +109,11 @@ def decide(client: MlflowClient, name: str, results: list[LibraryResult], winner
             name,
             w.version,
             registry.CHAMPION,
-            reason=f"best cross-validated score ({w.cv.select_by} {w.cv.mean:.4f}) and passed every gate",
+            reason=(
+                f"best cross-validated score ({w.cv.select_by} {w.cv.mean:.4f})"
+                + (" of the libraries that pass the gates out of fold" if not w.cv_failures else "")
+                + " and passed every gate"
+            ),
             by="evaluate stage",
         )
         cleared = {}

@@ -88,7 +88,8 @@ def _fmt(x: float) -> str:
 
 def cv_gate_failures(metadata: dict[str, Any], gates: GatesConfig) -> list[str]:
     """:func:`gate_failures` of a trained model's out-of-fold figures
-    (``metadata["cv"]["out_of_fold"]``); not measured fails every gate."""
+    (``metadata["cv"]["out_of_fold"]``); not measured fails every gate. The
+    per-kind gate does not apply: the offline sessions hold one kind."""
     oof = (metadata.get("cv") or {}).get("out_of_fold")
     if not oof:
         return ["out-of-fold figures not measured (set model.oof_max_rows: null and rerun train)"]

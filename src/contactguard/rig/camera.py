@@ -95,7 +95,7 @@ class Camera:
                 self._outlines[shape] = self._fixed(self._outline_px(shape, k))
             cv2.fillPoly(img, [self._outlines[shape]], _grey(albedo), cv2.LINE_8, _SHIFT)
         px = self.to_px(centreline_m)
-        outline = _tube_outline(px, self.rod_radius_m * k - _INSET_PX)
+        outline = _tube_outline(px, max(self.rod_radius_m * k - _INSET_PX, 0.0))
         cv2.fillPoly(img, [self._fixed(outline)], _grey(self.cfg.cm_albedo), cv2.LINE_8, _SHIFT)
         stripe = max(1, int(round(0.5 * self.rod_radius_m * k)))
         cv2.polylines(
@@ -107,7 +107,7 @@ class Camera:
     def _outline_px(self, shape: Shape, k: float) -> np.ndarray:
         if isinstance(shape, Capsule):
             a, b = self.to_px(np.array([shape.a, shape.b]))
-            return _capsule_outline(a, b, shape.radius_m * k - _INSET_PX)
+            return _capsule_outline(a, b, max(shape.radius_m * k - _INSET_PX, 0.0))
         assert isinstance(shape, RoundedBox)
         return _rounded_box_outline(shape, self)
 
@@ -171,7 +171,7 @@ def _rounded_box_outline(box: RoundedBox, cam: Camera) -> np.ndarray:
     k = cam.cfg.px_per_mm * 1e3
     inset = _INSET_PX / k
     hx, hy = box.half_m[0] - inset, box.half_m[1] - inset
-    r = box.radius_m - inset
+    r = max(box.radius_m - inset, 0.0)
     cx, cy = hx - r, hy - r
     local = np.vstack(
         [
