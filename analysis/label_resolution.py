@@ -29,7 +29,7 @@ import pandas as pd
 from contactguard import paths
 from contactguard.config import load_params
 from contactguard.io import write_json_atomically
-from contactguard.rig.geometry import Shape
+from contactguard.rig.geometry import rod_surface_gap
 from contactguard.rig.kernel import ABSENT, shape_from_row
 from contactguard.rig.scenarios import SessionPlan, build_rig, plan_sessions
 from contactguard.rig.simulator import sample_times, session_streams, solve_plan
@@ -37,19 +37,6 @@ from contactguard.rig.simulator import sample_times, session_streams, solve_plan
 OUT = paths.REPORTS / "analysis" / "label_resolution.json"
 GAP_EDGES_PX = np.array([-np.inf, 0.0, 0.1, 0.25, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0, 5.0, np.inf])
 FLOORS_PX = (0.1, 0.25, 0.5, 1.0)
-SAMPLES_PER_PIECE = 8
-
-
-def surface_gap_m(centreline_m: np.ndarray, rod_radius_m: float, shape: Shape) -> float:
-    """Smallest distance (m) from the rod's surface to ``shape``; negative
-    inside (the penetration, as ``geometry.rod_penetration`` measures it)."""
-    t = np.linspace(0.0, 1.0, SAMPLES_PER_PIECE, endpoint=False)
-    a, b = centreline_m[:-1], centreline_m[1:]
-    pts = (a[:, None, :] + t[None, :, None] * (b - a)[:, None, :]).reshape(-1, 2)
-    sd, _ = shape.signed_distance(np.vstack([pts, centreline_m[-1:]]))
-    return float(sd.min() - rod_radius_m)
-
-
 def frame_gaps(plan: SessionPlan, params, rig) -> pd.DataFrame:
     """The true gap (px) and contact at each camera frame of ``plan``, solved
     at the times and in the order ``simulator.simulate_session`` solves them."""
@@ -68,7 +55,7 @@ def frame_gaps(plan: SessionPlan, params, rig) -> pd.DataFrame:
             shape = shape_from_row(solved.shapes[k, 0])
         else:
             continue  # the hand is away
-        gaps[i] = surface_gap_m(np.vstack([zero, solved.points_m[k]]), rig.rod.radius_m, shape) * px_per_m
+        gaps[i] = rod_surface_gap(np.vstack([zero, solved.points_m[k]]), rig.rod.radius_m, shape) * px_per_m
     return pd.DataFrame({
         "session_id": plan.session_id,
         "material": plan.material,

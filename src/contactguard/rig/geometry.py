@@ -111,14 +111,19 @@ def translated(shape: Shape, dx: float, dy: float) -> Shape:
     return RoundedBox((shape.centre[0] + dx, shape.centre[1] + dy), shape.half_m, shape.angle_rad, shape.radius_m)
 
 
-def rod_penetration(vertices: np.ndarray, rod_radius_m: float, shape: Shape, samples_per_piece: int = 8) -> float:
-    """Deepest penetration (m, >= 0) of the rod, the tube of ``rod_radius_m``
-    around the polyline ``vertices`` (V, 2), into ``shape``, checked on
-    ``samples_per_piece`` points of every piece (finer than the solver's
-    contact points, so it measures the solver)."""
+def rod_surface_gap(vertices: np.ndarray, rod_radius_m: float, shape: Shape, samples_per_piece: int = 8) -> float:
+    """Smallest distance (m) from the rod, the tube of ``rod_radius_m`` around
+    the polyline ``vertices`` (V, 2), to ``shape``; negative where it
+    penetrates. Checked on ``samples_per_piece`` points of every piece (finer
+    than the solver's contact points, so it measures the solver)."""
     t = np.linspace(0.0, 1.0, samples_per_piece, endpoint=False)
     a, b = vertices[:-1], vertices[1:]
     pts = (a[:, None, :] + t[None, :, None] * (b - a)[:, None, :]).reshape(-1, 2)
     pts = np.vstack([pts, vertices[-1:]])
     sd, _ = shape.signed_distance(pts)
-    return float(max(0.0, rod_radius_m - sd.min()))
+    return float(sd.min() - rod_radius_m)
+
+
+def rod_penetration(vertices: np.ndarray, rod_radius_m: float, shape: Shape, samples_per_piece: int = 8) -> float:
+    """Deepest penetration (m, >= 0) of the rod into ``shape`` (:func:`rod_surface_gap`)."""
+    return max(0.0, -rod_surface_gap(vertices, rod_radius_m, shape, samples_per_piece))
