@@ -33,6 +33,9 @@ class Receiver:
 
     def __init__(self) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        # a replay sends hundreds of datagrams in a burst while this thread
+        # waits for the GIL; the default buffer (~200 KB) drops some of them
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
         self.sock.bind(("127.0.0.1", 0))
         self.sock.settimeout(0.05)
         self.port = self.sock.getsockname()[1]
@@ -71,7 +74,8 @@ def test_replay_gives_the_probabilities_and_states_of_batch_prediction(tiny_mode
     model = load_model(str(tiny_model.folder))
     cfg = _cfg()
     detector, _ = build_detector(model, cfg)
-    src = ReplaySource(s, speed=0)
+    # 20x real time: fast, and slow enough for the receiver to keep every datagram
+    src = ReplaySource(s, speed=20)
     runner = Runner(detector, src, OscOut("127.0.0.1", receiver.port), cfg, trace=True)
     stats = runner.run(duration_s=20)
     runner.out.close()
