@@ -32,19 +32,21 @@ sim:
   offline_material: abs
   offline_duration_s: 114.0
   offline_probe_sessions: 1
+  offline_free_sessions: 1
+  offline_free_duration_s: 120.0
   unseen:
   - material: gelatin
-    count: 1
-    duration_s: 40.0
+    count: 10
+    duration_s: 60.0
   - material: foam
-    count: 1
-    duration_s: 40.0
+    count: 8
+    duration_s: 60.0
   - material: abs
-    count: 2
-    duration_s: 20.0
-  - material: hand
-    count: 1
+    count: 12
     duration_s: 40.0
+  - material: hand
+    count: 5
+    duration_s: 60.0
   workers: 2
   rod:
     n_joints: 40

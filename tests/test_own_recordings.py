@@ -19,6 +19,7 @@ SMALL_RIG = [
     "experiment=quick",
     "sim.placements=2",
     "sim.offline_duration_s=14",
+    "sim.offline_free_duration_s=14",
     "sim.unseen=[{material:hand,count:1,duration_s:10},{material:foam,count:1,duration_s:10}]",
     "model.libraries=[lightgbm]",
     "evaluate.gates.min_balanced_accuracy=null",
@@ -65,7 +66,8 @@ def test_pipeline_runs_on_a_folder_of_csv_sessions_with_a_manifest(tmp_path: Pat
     assert sorted(sessions["role"]) == sorted(r[2] for r in rows)
     offline = pd.read_parquet(project / "data/processed/offline.parquet")
     unseen = pd.read_parquet(project / "data/processed/unseen.parquet")
-    assert sorted(offline["placement_id"].unique()) == ["p0", "p1", "probe0"]  # two places and the stylus session
+    # two places, the stylus session and the free sweeps
+    assert sorted(offline["placement_id"].unique()) == ["free0", "p0", "p1", "probe0"]
     assert set(unseen["material"]) == {"hand", "foam"}
     assert (unseen["gt_contact"] == -1).all(), "no ground truth was given, so none may appear"
     assert 0 < offline["label"].mean() < 1, "the camera labelled both contact and free motion"

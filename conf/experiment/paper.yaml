@@ -4,9 +4,10 @@
 # {0.2,0.6,1} x max_features {all,log2} x subsample {1,0.2} at the chosen
 # pair, on every offline row; learning curves over 500 iterations.
 # With sklearn's GradientBoostingClassifier this takes tens of minutes.
-# the paper's offline protocol: the oval at five places, no stylus sessions
+# the paper's offline protocol: the oval at five places, no stylus sessions, no free sweeps
 sim:
   offline_probe_sessions: 0
+  offline_free_sessions: 0
 model:
   oof_max_rows: null
 cv:

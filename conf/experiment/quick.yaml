@@ -2,6 +2,13 @@
 # A tiny dataset for smoke tests and trying things out.
 sim:
   placements: 2
+  offline_free_duration_s: 30.0
+  # one short session per kind (the default unseen set is 31 minutes)
+  unseen:
+  - {material: gelatin, count: 1, duration_s: 40.0}
+  - {material: foam, count: 1, duration_s: 40.0}
+  - {material: abs, count: 2, duration_s: 20.0}
+  - {material: hand, count: 1, duration_s: 40.0}
 # tune and train: a tiny search on a few rows
 tune:
   max_rows: 1500

@@ -8,19 +8,25 @@ offline_material: abs
 offline_duration_s: 114.0
 # offline sessions with a stylus pressing the held CM from either side (0: the paper's protocol)
 offline_probe_sessions: 1
+# offline sessions of free sweeps, obstacle removed, over the whole bend range on
+# both sides (0: the paper's protocol); reports/coverage.md shows what they add
+offline_free_sessions: 1
+offline_free_duration_s: 120.0
+# new places and seeds for every kind: about 170 contact events (>= 37 a kind)
+# and 23.6 minutes of free motion by the simulator's ground truth (docs/rig.md)
 unseen:
 - material: gelatin
-  count: 1
-  duration_s: 40.0
+  count: 10
+  duration_s: 60.0
 - material: foam
-  count: 1
-  duration_s: 40.0
+  count: 8
+  duration_s: 60.0
 - material: abs
-  count: 2
-  duration_s: 20.0
-- material: hand
-  count: 1
+  count: 12
   duration_s: 40.0
+- material: hand
+  count: 5
+  duration_s: 60.0
 workers: 2
 rod:
   n_joints: 40

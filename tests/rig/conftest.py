@@ -19,6 +19,7 @@ def tiny_config(**changes: object) -> SimConfig:
         offline_duration_s=3.0,
         unseen=[UnseenSet(material="hand", count=1, duration_s=3.0)],
         offline_probe_sessions=0,
+        offline_free_sessions=0,
         workers=1,
     )
     base.update(changes)

@@ -10,10 +10,21 @@ import pandas as pd
 import pytest
 import yaml
 
-from contactguard.config import load_params
+from contactguard.config import compose, load_params, params_from_dict
 from contactguard.rig.config import SimConfig
-from contactguard.rig.scenarios import Rig, _centre, build_rig, plan_sessions, touch_side, touches_with_bends
-from contactguard.rig.simulator import generate, simulate_all, simulate_session
+from contactguard.evaluation.config import EventsConfig
+from contactguard.evaluation.metrics import contact_events
+from contactguard.rig.scenarios import (
+    Rig,
+    SessionPlan,
+    _centre,
+    build_rig,
+    command_profile,
+    plan_sessions,
+    touch_side,
+    touches_with_bends,
+)
+from contactguard.rig.simulator import generate, sample_times, simulate_all, simulate_session, solve_plan
 
 from .conftest import tiny_config
 
@@ -45,11 +56,10 @@ def test_default_dataset_is_the_papers() -> None:
     assert {p.material for p in offline} == {"abs"}
     assert sum(round(p.duration_s * cfg.fbg.rate_hz) for p in offline) == 57_000
     assert len({p.placement_id for p in offline}) == 5
-    # gelatin, foam, ABS at new places and a hand, a few thousand samples each
+    # gelatin, foam, ABS at new places and a hand, several sessions each
     assert {p.material for p in unseen} == {"gelatin", "foam", "abs", "hand"}
     for material in ("gelatin", "foam", "abs", "hand"):
-        n = sum(round(p.duration_s * cfg.fbg.rate_hz) for p in unseen if p.material == material)
-        assert 2_000 <= n <= 10_000
+        assert sum(p.material == material for p in unseen) >= 5
     places = [_centre(p.obstacle) for p in offline]
     for p in unseen:
         if p.material == "abs":
@@ -71,7 +81,7 @@ def test_offline_probe_sessions_press_on_both_sides_and_change_nothing_else() ->
     cfg = load_params(ROOT / "params.yaml").sim
     rig = build_rig(cfg)
     plans = plan_sessions(cfg, rig)
-    probes = [p for p in plans if p.role == "offline" and p.obstacle is None]
+    probes = [p for p in plans if p.role == "offline" and p.touches]
     assert len(probes) == cfg.offline_probe_sessions == 1
     probe = probes[0]
     assert probe.material == cfg.offline_material and probe.placement_id == "probe0"
@@ -80,7 +90,63 @@ def test_offline_probe_sessions_press_on_both_sides_and_change_nothing_else() ->
     assert len(sides) >= 10 and sides.count("outer") >= 3 and sides.count("inner") >= 3
     paper = plan_sessions(cfg.model_copy(update={"offline_probe_sessions": 0}), rig)
     assert paper == [p for p in plans if p not in probes]
-    assert plans[: len(paper)] == paper  # the probes come last: nothing else moves on the device clock
+    # the probes come after the placements and the unseen sets: only the free sweeps, after them, move on the device clock
+    kept = len(paper) - cfg.offline_free_sessions
+    assert plans[:kept] == paper[:kept]
+
+
+def _truth_events(plan: SessionPlan, cfg: SimConfig, rig: Rig) -> tuple[int, float, float]:
+    """Contact events, contact seconds and free seconds of ``plan`` by the
+    simulator's ground truth at the FBG samples (no rendering), cut as evaluate cuts them."""
+    t_s, _ = sample_times(plan, cfg, np.random.default_rng(0))
+    contact = solve_plan(plan, cfg, rig, t_s).penetration_m > 0
+    t_ns = np.round(t_s * 1e9).astype(np.int64)
+    events = contact_events(contact.astype(np.int8), t_ns, EventsConfig())
+    return len(events), contact.sum() / cfg.fbg.rate_hz, (~contact).sum() / cfg.fbg.rate_hz
+
+
+def test_the_default_unseen_set_resolves_the_gates() -> None:
+    """At least 30 contact events of every kind, 150 in all, and 20 minutes of
+    free motion, at places away from the offline ones (issue 12)."""
+    cfg = load_params(ROOT / "params.yaml").sim
+    rig = build_rig(cfg)
+    unseen = [p for p in plan_sessions(cfg, rig) if p.role == "unseen"]
+    per_kind = pd.DataFrame(
+        [(p.material, *_truth_events(p, cfg, rig)) for p in unseen], columns=["material", "events", "contact_s", "free_s"]
+    ).groupby("material").sum()
+    assert sorted(per_kind.index) == ["abs", "foam", "gelatin", "hand"]
+    assert (per_kind["events"] >= 30).all(), per_kind
+    assert per_kind["events"].sum() >= 150
+    assert per_kind["free_s"].sum() >= 20 * 60
+    assert len({p.seed for p in unseen}) == len(unseen) and len({p.placement_id for p in unseen}) == len(unseen)
+
+
+def test_the_free_sweeps_cover_every_contact_bend_on_both_sides_and_move_nothing_else() -> None:
+    """The free session (no obstacle, no touch) bends to within 5 degrees of every
+    bend at which an offline or unseen contact is planned, on both sides; it comes
+    last, so the paper's protocol (experiment=paper) keeps every other session."""
+    cfg = load_params(ROOT / "params.yaml").sim
+    rig = build_rig(cfg)
+    plans = plan_sessions(cfg, rig)
+    (free,) = [p for p in plans if p.placement_id.startswith("free")]
+    assert (free.role, free.material, free.obstacle, free.touches) == ("offline", cfg.offline_material, None, ())
+    assert free.placement_id == "free0" and free.duration_s == cfg.offline_free_duration_s
+    t_s = np.arange(round(free.duration_s * cfg.fbg.rate_hz)) / cfg.fbg.rate_hz
+    swept_deg = np.rad2deg(command_profile(free.strokes, t_s))
+    # the planned contact bends: every hit's target (past the bend of first contact) and every touched hold
+    bends = np.rad2deg(np.concatenate([
+        [s.target_rad for p in plans for s in p.strokes if s.kind == "hit"],
+        [b for p in plans for _, b in touches_with_bends(p)],
+    ]))
+    assert bends.min() < -60 and bends.max() > 60  # contacts on both sides
+    assert swept_deg.min() <= bends.min() + 5 and swept_deg.max() >= bends.max() - 5
+    # every 5 degree bin between the extremes holds free motion
+    counts, _ = np.histogram(swept_deg, bins=np.arange(5 * np.floor(bends.min() / 5), bends.max() + 5, 5.0))
+    assert (counts > 0).all()
+    paper = params_from_dict(compose(["experiment=paper"], ROOT / "conf")).sim
+    assert paper.offline_free_sessions == 0 and paper.offline_probe_sessions == 0
+    without = plan_sessions(cfg.model_copy(update={"offline_free_sessions": 0}), rig)
+    assert plans[: len(without)] == without
 
 
 def test_session_tables_and_metadata(cfg: SimConfig, rig: Rig) -> None:
@@ -111,6 +177,7 @@ def _tiny_params(tmp: Path) -> None:
         "placements": 1,
         "offline_duration_s": 2.0,
         "unseen": [{"material": "foam", "count": 1, "duration_s": 2.0}],
+        "offline_free_duration_s": 2.0,
         "workers": 1,
     }
     (tmp / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
@@ -141,16 +208,16 @@ def test_simulate_stage_writes_data_report_and_mlflow_run(in_tmp_project: Path) 
     _tiny_params(in_tmp_project)
     simulate.main()
     files = sorted(p.name for p in (in_tmp_project / "data/raw/sim").iterdir())
-    assert files == ["sim-offline-abs-p0.mcap", "sim-offline-abs-probe0.mcap", "sim-unseen-foam-0.mcap"]
+    assert files == ["sim-offline-abs-free0.mcap", "sim-offline-abs-p0.mcap", "sim-offline-abs-probe0.mcap", "sim-unseen-foam-0.mcap"]
     report = json.loads((in_tmp_project / "reports/simulate.json").read_text())
-    assert report["offline_samples"] == 400 and report["unseen_samples"] == 200
+    assert report["offline_samples"] == 600 and report["unseen_samples"] == 200
     assert "foam" in report["unseen"] and report["wall_s"] > 0
 
     import mlflow
 
     runs = mlflow.search_runs(experiment_names=["contactguard"])
     assert len(runs) == 1 and runs["params.sim.placements"].iloc[0] == "1"
-    assert runs["metrics.offline_samples"].iloc[0] == 400
+    assert runs["metrics.offline_samples"].iloc[0] == 600
 
 
 def test_simulate_command_writes_csv_folders(tmp_path: Path) -> None:
@@ -164,9 +231,14 @@ def test_simulate_command_writes_csv_folders(tmp_path: Path) -> None:
         app, ["simulate", "--format", "csv", "--out", str(out), "--params", str(tmp_path / "params.yaml")]
     )
     assert result.exit_code == 0, result.output
-    assert sorted(p.name for p in out.iterdir()) == ["sim-offline-abs-p0", "sim-offline-abs-probe0", "sim-unseen-foam-0"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        "sim-offline-abs-free0", "sim-offline-abs-p0", "sim-offline-abs-probe0", "sim-unseen-foam-0"
+    ]
     probe = json.loads((out / "sim-offline-abs-probe0" / "meta.json").read_text())
     assert (probe["role"], probe["material"], probe["placement_id"]) == ("offline", "abs", "probe0")
+    free = json.loads((out / "sim-offline-abs-free0" / "meta.json").read_text())
+    assert (free["role"], free["placement_id"], free["extra"]["obstacle"]) == ("offline", "free0", None)
+    assert free["extra"]["cables"] == {"lever_arm_mm": 2.5}  # what turns its strokes into the bend (coverage)
     meta = json.loads((out / "sim-unseen-foam-0" / "meta.json").read_text())
     assert (meta["role"], meta["material"], meta["placement_id"]) == ("unseen", "foam", "u-foam-0")
     fbg = pd.read_csv(out / "sim-offline-abs-p0" / "fbg.csv")

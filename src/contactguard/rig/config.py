@@ -208,10 +208,10 @@ class UnseenSet(Section):
 
 def _default_unseen() -> list[UnseenSet]:
     return [
-        UnseenSet(material="gelatin", count=1, duration_s=40.0),
-        UnseenSet(material="foam", count=1, duration_s=40.0),
-        UnseenSet(material="abs", count=2, duration_s=20.0),
-        UnseenSet(material="hand", count=1, duration_s=40.0),
+        UnseenSet(material="gelatin", count=10, duration_s=60.0),
+        UnseenSet(material="foam", count=8, duration_s=60.0),
+        UnseenSet(material="abs", count=12, duration_s=40.0),
+        UnseenSet(material="hand", count=5, duration_s=60.0),
     ]
 
 
@@ -225,6 +225,11 @@ class SimConfig(Section):
     # material presses on the held CM from either side: contacts on the outer
     # side of the bend, which no fixed obstacle gives. 0: the paper's protocol.
     offline_probe_sessions: int = Field(default=1, ge=0)
+    # Offline sessions of free sweeps with the obstacle removed (offline_free_duration_s
+    # each): free motion over the whole bend range on both sides, so that no bend
+    # is "contact" by itself in the offline data. 0: the paper's protocol.
+    offline_free_sessions: int = Field(default=1, ge=0)
+    offline_free_duration_s: float = Field(default=120.0, gt=0)
     unseen: list[UnseenSet] = Field(default_factory=_default_unseen)
     # Worker processes over sessions.
     workers: int = Field(default=2, ge=1)

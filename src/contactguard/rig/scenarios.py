@@ -14,6 +14,14 @@ side. A CM bending into a fixed obstacle always meets it with the inner
 and without such contacts in the offline data no model learns them
 (docs/evaluation.md, analysis/hand_touches.py).
 
+``sim.offline_free_sessions`` adds offline sessions of free sweeps with the
+obstacle removed: strokes over the whole bend range on both sides (to
+``sim.drive.max_bend_deg``) at the drive's speeds, with holds. Against a fixed
+obstacle the large bends on its side are almost always in contact, so without
+them a per-sample model partly learns "a large bend means contact"; the sweeps
+put free motion into every bend at which any contact occurs
+(reports/coverage.md, docs/rig.md).
+
 Everything is drawn from seeds: the rig's constants from ``sim.seed``, each
 session from its own seed derived from ``sim.seed`` and the session's role,
 material and index (so adding placements leaves the first ones unchanged).
@@ -85,7 +93,7 @@ class Stroke:
     target_rad: float
     speed_rad_s: float
     hold_s: float
-    kind: str  # "hit", "near_miss", "far_side", "rest", "hold"
+    kind: str  # "hit", "near_miss", "far_side", "rest", "hold", "sweep"
 
 
 @dataclass(frozen=True)
@@ -335,6 +343,33 @@ def plan_hand(
     return tuple(strokes), tuple(touches)
 
 
+def plan_free_sweeps(cfg: SimConfig, duration_s: float, rng: np.random.Generator,
+                     bin_deg: float = 5.0) -> tuple[Stroke, ...]:
+    """Strokes of a session with no obstacle: first to ``+max_bend_deg`` and
+    ``-max_bend_deg``, then from target to target through the bend range, each
+    target drawn inside a ``bin_deg`` bin of a shuffled round of every bin on
+    both sides (so the holds, too, spread over every bin), at the drive's
+    speeds and pauses, until ``duration_s``."""
+    d = cfg.drive
+    max_bend = np.deg2rad(d.max_bend_deg)
+    edges = np.deg2rad(np.arange(0.0, d.max_bend_deg, bin_deg))
+    bins = [(side, lo, min(lo + np.deg2rad(bin_deg), max_bend)) for side in (1.0, -1.0) for lo in edges]
+    strokes: list[Stroke] = [Stroke(0.0, np.deg2rad(20.0), rng.uniform(0.5, 1.5), "rest")]
+    targets = [max_bend, -max_bend]
+    t, position = 0.0, 0.0
+    while t < duration_s:
+        if not targets:
+            targets = [side * rng.uniform(lo, hi) for side, lo, hi in (bins[i] for i in rng.permutation(len(bins)))]
+        target = targets.pop(0)
+        speed = np.deg2rad(rng.uniform(*d.speed_deg_s))
+        hold = rng.uniform(*d.pause_s)
+        strokes.append(Stroke(float(target), float(speed), float(hold), "sweep"))
+        t += abs(target - position) / speed * (np.pi / 2) + hold
+        position = target
+    strokes.append(Stroke(0.0, np.deg2rad(rng.uniform(*d.speed_deg_s)), 0.0, "rest"))
+    return tuple(strokes)
+
+
 def touch_side(rig: Rig, touch: Touch, bend_rad: float) -> str:
     """``inner`` when ``touch`` presses on the concave side of the free CM bent
     to ``bend_rad`` (as every fixed obstacle does), ``outer`` on the convex side."""
@@ -355,7 +390,8 @@ def touches_with_bends(plan: SessionPlan) -> list[tuple[Touch, float]]:
 
 def plan_sessions(cfg: SimConfig, rig: Rig) -> list[SessionPlan]:
     """Every session of the dataset: ``sim.placements`` offline, the unseen
-    sets, then the offline probe sessions."""
+    sets, then the offline probe sessions, then the offline free-sweep sessions
+    (each group after the others, so adding one moves no earlier session)."""
     plans: list[SessionPlan] = []
     offline_centres: list[np.ndarray] = []
     for i in range(cfg.placements):
@@ -403,6 +439,15 @@ def plan_sessions(cfg: SimConfig, rig: Rig) -> list[SessionPlan]:
             SessionPlan(
                 f"sim-offline-{cfg.offline_material}-probe{i}", "offline", cfg.offline_material, f"probe{i}", i, seed,
                 cfg.offline_duration_s, None, strokes, touches,
+            )
+        )
+    for i in range(cfg.offline_free_sessions):
+        seed = session_seed(cfg.seed, "offline-free", cfg.offline_material, i)
+        rng = np.random.default_rng([seed, _PLACE_STREAM])
+        plans.append(
+            SessionPlan(
+                f"sim-offline-{cfg.offline_material}-free{i}", "offline", cfg.offline_material, f"free{i}", i, seed,
+                cfg.offline_free_duration_s, None, plan_free_sweeps(cfg, cfg.offline_free_duration_s, rng),
             )
         )
     return plans

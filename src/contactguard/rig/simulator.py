@@ -298,6 +298,8 @@ def _extra(plan: SessionPlan, cfg: SimConfig, rig: Rig, clock: dict[str, Any]) -
         "touches": [
             {"t_start_s": t.t_start_s, "s_m": t.s_m, "depth_m": t.depth_m, "radius_m": t.radius_m} for t in plan.touches
         ],
+        # the lever arm turns the recorded cable strokes into the commanded bend (dataset.coverage)
+        "cables": {"lever_arm_mm": cfg.cables.lever_arm_mm},
         "camera": {
             "width_px": cam.width_px,
             "height_px": cam.height_px,
