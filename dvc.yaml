@@ -59,11 +59,16 @@ stages:
       - src/contactguard/stages/align.py
     params:
       - align
+      - sim.cables.lever_arm_mm
     outs:
       - data/processed:
           persist: true
+      - reports/coverage.md:
+          cache: false
     metrics:
       - reports/align.json:
+          cache: false
+      - reports/coverage.json:
           cache: false
 
   tune:

@@ -2,7 +2,7 @@
 
 Reads data/interim/{sessions,fbg,ground_truth}.parquet and
 data/labels/labels.parquet; writes data/processed/{offline,unseen}.parquet,
-data/processed/dataset.json and reports/align.json. dataset.json's
+data/processed/dataset.json, reports/align.json and reports/coverage.{json,md}. dataset.json's
 "features" is the spec as fitted (with the reference wavelength align
 estimated from the offline sessions, when it needed one); train copies it into
 the model's metadata, so the runner computes the same numbers.
@@ -18,7 +18,7 @@ import pandas as pd
 from contactguard import paths
 from contactguard.config import load_params
 from contactguard.errors import DatasetError, RecordingError
-from contactguard.io import atomic_path, write_json_atomically
+from contactguard.io import atomic_path, write_json_atomically, write_text_atomically
 
 DATASET_JSON = paths.PROCESSED / "dataset.json"
 
@@ -60,9 +60,22 @@ def run(params: Any, *, progress: bool | None = None, log_mlflow: bool = True) -
         **report,
     }
     write_json_atomically(report, paths.ALIGN_REPORT)
+    _write_coverage(params, sessions, pd.concat([offline, unseen], ignore_index=True))
     if log_mlflow:
         _log(params, report)
     return report
+
+
+def _write_coverage(params: Any, sessions: pd.DataFrame, table: pd.DataFrame) -> None:
+    """reports/coverage.{json,md}: free and contact seconds per bin of motor bend (recordings without motors: none)."""
+    from contactguard.dataset.coverage import bend_coverage, coverage_document, coverage_markdown, lever_arms_m
+
+    motors = _read(paths.MOTORS, "ingest", required=False)
+    if motors is None or motors.empty:
+        return
+    cov = bend_coverage(table, motors, lever_arms_m(sessions, params.sim.cables.lever_arm_mm * 1e-3))
+    write_json_atomically(coverage_document(cov), paths.COVERAGE_JSON)
+    write_text_atomically(coverage_markdown(cov), paths.COVERAGE_MD)
 
 
 def _log(params: Any, report: dict[str, Any]) -> None:
