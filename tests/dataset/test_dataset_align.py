@@ -131,6 +131,9 @@ def test_align_stage_writes_the_dataset_and_report(in_tmp_project: Path, data) -
         getattr(s, name).to_parquet(interim / f"{name}.parquet")
     (in_tmp_project / "data/labels").mkdir(parents=True)
     labels.to_parquet(in_tmp_project / "data/labels/labels.parquet")
+    # motor state at every sample: the CM held straight by equal strokes
+    motors = s.fbg[["session_id", "t_ns"]].assign(position_left_m=2.5e-4, position_right_m=2.5e-4)
+    motors.to_parquet(interim / "motors.parquet")
     align.main()
     processed = in_tmp_project / "data/processed"
     meta = json.loads((processed / "dataset.json").read_text())
@@ -140,3 +143,9 @@ def test_align_stage_writes_the_dataset_and_report(in_tmp_project: Path, data) -
     assert len(offline) == report["offline_samples"] and len(unseen) == report["unseen_samples"]
     assert meta["feature_columns"] == report["feature_columns"]
     assert report["offset_abs_error_ns"]["max"] < FRAME_NS
+    # and the coverage of bend: every labelled sample's period in the 0 to 5 degree bin
+    coverage = json.loads((in_tmp_project / "reports/coverage.json").read_text())
+    assert {r["bin_lo_deg"] for r in coverage["rows"]} == {0.0}
+    seconds = sum(r["free_s"] + r["contact_s"] for r in coverage["rows"])
+    assert seconds == pytest.approx((len(offline) + len(unseen)) * 0.01, rel=1e-3)
+    assert "| 0 to 5 |" in (in_tmp_project / "reports/coverage.md").read_text()

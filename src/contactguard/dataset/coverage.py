@@ -26,6 +26,7 @@ from contactguard.errors import DatasetError
 
 BEND_SOURCE = "motor state: (position_left_m - position_right_m) / (2 * lever_arm_m)"
 OFFLINE_GROUPS = ("placements", "probe", "free")
+_HEADINGS = {"placements": "placements", "probe": "stylus (probe)", "free": "free sweeps"}
 _MOTOR_NEEDED = ("session_id", "t_ns", "position_left_m", "position_right_m")
 _TABLE_NEEDED = ("session_id", "role", "placement_id", "material", "t_ns", "label")
 
@@ -162,7 +163,7 @@ def coverage_markdown(cov: pd.DataFrame) -> str:
     offline_groups = [g for g in OFFLINE_GROUPS if g in set(cov.loc[cov["role"] == "offline", "group"])]
     if offline_groups:
         w = _wide(cov, "offline", offline_groups)
-        head = ["bend (deg)"] + [f"{g} free / contact" for g in offline_groups] + ["all free / contact", "free share"]
+        head = ["bend (deg)"] + [f"{_HEADINGS[g]} free / contact" for g in offline_groups] + ["all free / contact", "free share"]
         if "free" in offline_groups:
             head.append("free share without free sweeps")
         lines += ["## Offline", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
