@@ -268,16 +268,19 @@ tune:
     n_estimators: null
 evaluate:
   gates:
-    min_balanced_accuracy: 0.8
-    max_false_alarms_per_min: 2.0
-    max_missed_share: 0.2
-    max_latency_p95_ms: 1000.0
-    min_kind_balanced_accuracy: null
+    min_balanced_accuracy: 0.9
+    max_false_alarms_per_min: 1.0
+    max_missed_share: 0.02
+    max_latency_p95_ms: 150.0
+    min_kind_balanced_accuracy: 0.9
   cv_gates: true
   events:
     merge_gap_s: 0.2
     min_duration_s: 0.1
     match_tolerance_s: 0.5
+  intervals:
+    n_resamples: 2000
+    seed: 0
   sample_threshold: 0.5
   roc_points: 200
 runner:

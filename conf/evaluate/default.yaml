@@ -1,11 +1,14 @@
-# Evaluation on the unseen sessions and the gates the winner must pass to
-# become the registry's champion. A gate set to null is not checked.
+# Evaluation on the unseen sessions and the gates a library must pass out of
+# fold to be chosen and on the unseen sessions to become the registry's
+# champion (issue 12, item 5). A gate set to null is not checked.
 gates:
-  min_balanced_accuracy: 0.8
-  max_false_alarms_per_min: 2.0
-  max_missed_share: 0.2
-  max_latency_p95_ms: 1000.0
-  min_kind_balanced_accuracy: null
+  min_balanced_accuracy: 0.9
+  max_false_alarms_per_min: 1.0
+  max_missed_share: 0.02
+  max_latency_p95_ms: 150.0
+  # every kind; a kind without contact (free sweeps) is held to specificity
+  # (1 - alarm share of free motion) >= this and to max_false_alarms_per_min
+  min_kind_balanced_accuracy: 0.9
 # choose the winner among the libraries whose out-of-fold predictions on the
 # offline sessions (grouped CV, as in train) pass these gates; all when none
 # does. The unseen sessions are never used to choose.
@@ -14,5 +17,10 @@ events:
   merge_gap_s: 0.2
   min_duration_s: 0.1
   match_tolerance_s: 0.5
+# 95 % intervals: latency bootstrapped over events, balanced accuracy over
+# sessions (Wilson and exact Poisson intervals need no resampling)
+intervals:
+  n_resamples: 2000
+  seed: 0
 sample_threshold: 0.5
 roc_points: 200

@@ -12,9 +12,10 @@ from contactguard.errors import ContactguardError
 from contactguard.evaluation.config import GatesConfig
 from contactguard.evaluation.selection import CvScore, choose_winner, cv_gate_failures, gate_failures, read_cv_score
 
+# within every default gate (issue 12: FA <= 1/min, missed <= 2 %, p95 <= 150 ms, bal. acc. >= 0.9 for every kind)
 GOOD = {
-    "overall": {"balanced_accuracy": 0.93, "false_alarms_per_min": 0.5, "missed_share": 0.05, "latency_p95_ms": 300.0},
-    "by_kind": {"abs": {"balanced_accuracy": 0.95}, "hand": {"balanced_accuracy": 0.7}},
+    "overall": {"balanced_accuracy": 0.93, "false_alarms_per_min": 0.5, "missed_share": 0.01, "latency_p95_ms": 120.0},
+    "by_kind": {"abs": {"balanced_accuracy": 0.95, "n_events": 40.0}, "hand": {"balanced_accuracy": 0.92, "n_events": 30.0}},
 }
 
 
@@ -29,10 +30,10 @@ def test_a_good_model_passes_every_gate() -> None:
 @pytest.mark.parametrize(
     ("key", "value", "phrase"),
     [
-        ("balanced_accuracy", 0.71, "balanced accuracy 0.71 < 0.8"),
-        ("false_alarms_per_min", 3.5, "false alarms per minute 3.5 > 2"),
-        ("missed_share", 0.5, "missed contact share 0.5 > 0.2"),
-        ("latency_p95_ms", 1500.0, "p95 detection latency (ms) 1.5e+03 > 1e+03"),
+        ("balanced_accuracy", 0.89, "balanced accuracy 0.89 < 0.9"),
+        ("false_alarms_per_min", 1.1, "false alarms per minute 1.1 > 1"),
+        ("missed_share", 0.025, "missed contact share 0.025 > 0.02"),
+        ("latency_p95_ms", 151.0, "p95 detection latency (ms) 151 > 150"),
     ],
 )
 def test_each_failed_gate_is_named_with_its_value_and_bound(key: str, value: float, phrase: str) -> None:
@@ -47,9 +48,33 @@ def test_an_unmeasured_figure_fails_its_gate() -> None:
 
 
 def test_a_gate_set_to_null_is_not_checked_and_the_kind_gate_names_the_kind() -> None:
-    metrics = {"overall": GOOD["overall"] | {"balanced_accuracy": 0.1}, "by_kind": GOOD["by_kind"]}
+    deaf_to_hands = GOOD["by_kind"] | {"hand": {"balanced_accuracy": 0.7, "n_events": 30.0}}
+    metrics = {"overall": GOOD["overall"] | {"balanced_accuracy": 0.1}, "by_kind": deaf_to_hands}
     gates = GatesConfig(min_balanced_accuracy=None, min_kind_balanced_accuracy=0.8)
     assert gate_failures(metrics, gates) == ["balanced accuracy on hand 0.7 < 0.8"]
+
+
+def test_by_default_every_kind_must_reach_balanced_accuracy_0_9() -> None:
+    # given a library whose overall figures pass but which is weak on one kind
+    metrics = {"overall": GOOD["overall"], "by_kind": GOOD["by_kind"] | {"hand": {"balanced_accuracy": 0.88, "n_events": 30.0}}}
+    # when the default gates check it, then the weak kind alone fails it
+    assert gate_failures(metrics, GatesConfig()) == ["balanced accuracy on hand 0.88 < 0.9"]
+
+
+@pytest.mark.parametrize(
+    ("free", "phrases"),
+    [
+        ({"alarm_share_free_motion": 0.01, "false_alarms_per_min": 0.5}, []),
+        ({"alarm_share_free_motion": 0.2, "false_alarms_per_min": 0.5}, ["specificity on free 0.8 < 0.9"]),
+        ({"alarm_share_free_motion": 0.01, "false_alarms_per_min": 1.5}, ["false alarms per minute on free 1.5 > 1"]),
+        ({"false_alarms_per_min": 0.5}, ["specificity on free could not be measured (gate >= 0.9)"]),
+    ],
+)
+def test_a_kind_without_contact_is_held_to_its_specificity_and_false_alarms(free: dict, phrases: list[str]) -> None:
+    # given free sweeps: no contact, so no balanced accuracy
+    metrics = {"overall": GOOD["overall"], "by_kind": GOOD["by_kind"] | {"free": {"n_events": 0.0, **free}}}
+    # then the kind gate reads the share of free motion the alarm stays off, and its false alarms
+    assert gate_failures(metrics, GatesConfig()) == phrases
 
 
 def test_winner_is_the_best_cv_score_ties_to_smaller_spread_then_faster_fit() -> None:
@@ -69,9 +94,17 @@ def test_only_eligible_libraries_can_win_unless_none_is() -> None:
 
 def test_out_of_fold_gates_read_the_training_metadata() -> None:
     gates = GatesConfig()
-    assert cv_gate_failures({"cv": {"out_of_fold": GOOD["overall"]}}, gates) == []
-    noisy = GOOD["overall"] | {"false_alarms_per_min": 3.5}
-    assert cv_gate_failures({"cv": {"out_of_fold": noisy}}, gates) == ["false alarms per minute 3.5 > 2"]
+    oof = GOOD["overall"] | {"by_kind": {"placement": {"balanced_accuracy": 0.95, "n_events": 60.0}}}
+    assert cv_gate_failures({"cv": {"out_of_fold": oof}}, gates) == []
+    noisy = oof | {"false_alarms_per_min": 3.5}
+    assert cv_gate_failures({"cv": {"out_of_fold": noisy}}, gates) == ["false alarms per minute 3.5 > 1"]
+    # the per-kind gate applies out of fold: the stylus session's kind fails on its own
+    weak_probe = oof | {"by_kind": oof["by_kind"] | {"probe": {"balanced_accuracy": 0.85, "n_events": 17.0}}}
+    assert cv_gate_failures({"cv": {"out_of_fold": weak_probe}}, gates) == ["balanced accuracy on probe 0.85 < 0.9"]
+    # a model trained before out of fold was measured per kind cannot pass the per-kind gate
+    (failure,) = cv_gate_failures({"cv": {"out_of_fold": GOOD["overall"]}}, gates)
+    assert "per kind not measured" in failure
+    assert cv_gate_failures({"cv": {"out_of_fold": GOOD["overall"]}}, GatesConfig(min_kind_balanced_accuracy=None)) == []
     # a model trained on subsampled rows has no out-of-fold events: not a pass
     for meta in ({"cv": {"out_of_fold": None}}, {"cv": {}}, {}):
         (failure,) = cv_gate_failures(meta, gates)

@@ -47,6 +47,20 @@ def test_winner_becomes_champion_a_failing_winner_only_candidate(
     assert good["ground_truth"]["overall"]["latency_median_ms"] == pytest.approx(0.0)
     # the camera's known lag, measured against the truth
     assert metrics["vision_labels"]["overall"]["latency_median_ms"] == pytest.approx(LAG_SAMPLES / RATE_HZ * 1000)
+    # a kind whose sessions recorded truth has its event figures against it, the vision ones beside them;
+    # overall mixes in the hand session (no truth), so its events stay against the vision labels, and say so
+    abs_ = good["by_kind"]["abs"]
+    assert abs_["events_vs_ground_truth"] == 1 and good["overall"]["events_vs_ground_truth"] == 0
+    assert abs_["latency_median_ms"] == pytest.approx(0.0)
+    assert abs_["latency_median_ms_vision"] == pytest.approx(-LAG_SAMPLES / RATE_HZ * 1000)
+    assert abs_["n_events"] == abs_["n_events_vision"] == 3
+    # every headline figure carries its 95 % interval, around the point value
+    o = good["overall"]
+    assert o["missed_share_ci95"] == pytest.approx([0.0, 0.354], abs=1e-3)  # Wilson of 0 missed of 7
+    for key in ("balanced_accuracy", "false_alarms_per_min", "latency_median_ms", "latency_p95_ms"):
+        lo, hi = o[f"{key}_ci95"]
+        assert lo <= o[key] <= hi, key
+    assert "balanced_accuracy_ci95" not in abs_  # one session: nothing to resample
     assert (good["winner"], good["champion"], good["gates_passed"], noise["gates_passed"]) == (1, 1, 1, 0)
     assert promo["alias"] == "champion" and promo["winner"] == "sklearn_gbm"
 
@@ -56,6 +70,9 @@ def test_winner_becomes_champion_a_failing_winner_only_candidate(
     tags = client.get_model_version(NAME, champion).tags
     assert tags["library"] == "sklearn_gbm" and float(tags["cv_score"]) == 0.90 and tags["gates_passed"] == "true"
     assert client.get_model_version(NAME, str(noise["version"])).tags["gates_passed"] == "false"
+    # one tag per headline figure, its interval beside the value
+    lo, hi = o["balanced_accuracy_ci95"]
+    assert tags["unseen.balanced_accuracy"] == f"{o['balanced_accuracy']:.4g} [{lo:.4g}, {hi:.4g}]"
 
     figures = sorted(p.name for p in (root / "reports/figures/evaluate").iterdir())
     assert figures == ["confusion.png", "per_kind.png", "roc.png", "timeline_sklearn_gbm.png", "timeline_sklearn_hist.png"]
@@ -63,6 +80,8 @@ def test_winner_becomes_champion_a_failing_winner_only_candidate(
     assert roc[0] == {"fpr": 0.0, "tpr": 0.0, "threshold": 1.0} and roc[-1]["tpr"] == 1.0
     card = (root / "reports/model_card.md").read_text()
     assert "Status: **champion**" in card and "alarm on at P >= 0.600" in card and "hand" in card
+    assert f"{o['false_alarms_per_min']:.2f} [{o['false_alarms_per_min_ci95'][0]:.2f}, " in card
+    assert "Event figures against the vision labels" in card and "33 ms at 30 Hz" in card
 
     # when: tuning now claims the noise model is better
     tune_report(root / "reports/tune/sklearn_hist.json", 0.99)
@@ -86,6 +105,10 @@ def test_winner_becomes_champion_a_failing_winner_only_candidate(
     assert out.exit_code == 0, out.output
     assert "sklearn_gbm" in out.output and "champion" in out.output and "candidate" in out.output
     assert "vision_labels" not in out.output
+    # the interval under each value: balanced accuracy's bootstrap and the Wilson interval of 0 missed of 7
+    lo, hi = o["balanced_accuracy_ci95"]
+    assert f"[{lo:.2f},{hi:.2f}]".replace("0.", ".") in out.output and "[0,35%]" in out.output
+    assert "only 3 unseen sessions" in out.output
 
     # the candidate cannot be made champion by hand without --force; with it, it is recorded
     candidate = str(metrics2["sklearn_hist"]["version"])
@@ -102,8 +125,12 @@ def test_a_library_whose_out_of_fold_alarms_fail_the_gates_does_not_win(
 ) -> None:
     # given: two good models; the one with the better CV score raised 5 false
     # alarms a minute out of fold, on placements it had not seen
-    quiet = {"balanced_accuracy": 0.95, "false_alarms_per_min": 0.4, "missed_share": 0.0, "latency_p95_ms": 120.0}
-    noisy = quiet | {"false_alarms_per_min": 5.0}
+    quiet = {
+        "balanced_accuracy": 0.95, "false_alarms_per_min": 0.4, "false_alarms_per_min_ci95": [0.1, 1.0],
+        "missed_share": 0.0, "latency_p95_ms": 120.0,
+        "by_kind": {"placement": {"balanced_accuracy": 0.95, "n_events": 60.0}},
+    }
+    noisy = quiet | {"false_alarms_per_min": 5.0, "false_alarms_per_min_ci95": [3.9, 6.3]}
     make_project({
         "sklearn_gbm": {"cv": 0.90, "out_of_fold": quiet},
         "sklearn_hist": {"cv": 0.95, "seed": 1, "out_of_fold": noisy},
@@ -115,13 +142,13 @@ def test_a_library_whose_out_of_fold_alarms_fail_the_gates_does_not_win(
     # then: the quiet one wins and is champion; the report says why the other could not
     assert promo["winner"] == "sklearn_gbm" and promo["alias"] == "champion"
     assert promo["cv_gates"]["eligible"] == ["sklearn_gbm"]
-    assert promo["cv_gates"]["failures_by_library"]["sklearn_hist"] == ["false alarms per minute 5 > 2"]
+    assert promo["cv_gates"]["failures_by_library"]["sklearn_hist"] == ["false alarms per minute 5 > 1"]
     assert (metrics["sklearn_hist"]["cv_gates_passed"], metrics["sklearn_gbm"]["cv_gates_passed"]) == (0, 1)
     assert metrics["sklearn_hist"]["out_of_fold"]["false_alarms_per_min"] == 5.0
-    assert "sklearn_hist may not win: out of fold, false alarms per minute 5 > 2" in capsys.readouterr().out
+    assert "sklearn_hist may not win: out of fold, false alarms per minute 5 > 1" in capsys.readouterr().out
     out = CliRunner().invoke(app, ["summary"])
     assert out.exit_code == 0, out.output
-    assert "sklearn_gbm 0.40, sklearn_hist 5.00; may win: sklearn_gbm" in " ".join(out.output.split())
+    assert "sklearn_gbm 0.40 [0.10,1.00], sklearn_hist 5.00 [3.90,6.30]; may win: sklearn_gbm" in " ".join(out.output.split())
 
 
 def test_with_no_library_passing_out_of_fold_the_best_cv_score_wins(make_project: Callable[..., Path]) -> None:

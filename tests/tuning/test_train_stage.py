@@ -63,12 +63,22 @@ def test_train_measures_the_gates_figures_out_of_fold(project: Path, offline) ->
     from contactguard.evaluation.metrics import contact_events
 
     assert oof["n_samples"] == len(offline.y)
-    contacts = sum(
-        len(contact_events(offline.y[offline.sessions == s], offline.t_ns[offline.sessions == s], p.evaluate.events))
-        for s in set(offline.sessions)
-    )
-    assert contacts >= 2 and oof["n_events"] == contacts and 0.0 <= oof["missed_share"] <= 1.0
+    def contacts(reference: np.ndarray) -> int:
+        return sum(
+            len(contact_events(reference[offline.sessions == s], offline.t_ns[offline.sessions == s], p.evaluate.events))
+            for s in set(offline.sessions)
+        )
+
+    # event figures against the offline ground truth, the vision labels' beside them
+    assert offline.gt_contact is not None and oof["events_vs_ground_truth"] == 1
+    assert contacts(offline.gt_contact) >= 1 and oof["n_events"] == contacts(offline.gt_contact)
+    assert oof["n_events_vision"] == contacts(offline.y) and 0.0 <= oof["missed_share"] <= 1.0
     assert oof["false_alarms_per_min"] >= 0.0 and 0.0 <= oof["balanced_accuracy"] <= 1.0
+    # each headline figure with its 95 % interval, and per kind of offline session (here: each placement)
+    for key in ("missed_share", "false_alarms_per_min", "balanced_accuracy"):
+        lo, hi = oof[f"{key}_ci95"]
+        assert lo <= oof[key] <= hi, key
+    assert set(oof["by_kind"]) == set(offline.groups)
     # subsampled rows hold no whole session: no event figures
     sub = replace(p, model=p.model.model_copy(update={"oof_max_rows": 500}))
     assert train.run(sub, "lightgbm", offline, log_mlflow=False)["cv"]["out_of_fold"] is None

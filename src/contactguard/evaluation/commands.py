@@ -11,6 +11,7 @@ import typer
 
 from contactguard.errors import ContactguardError
 from contactguard.evaluation import outputs
+from contactguard.evaluation.intervals import interval
 
 
 def _read_json(path: Path) -> dict[str, Any]:
@@ -29,13 +30,37 @@ def _fmt(x: Any, fmt: str) -> str:
     return format(x, fmt)
 
 
+def _ci(block: dict[str, Any], key: str, fmt: str) -> str:
+    """``[lo,hi]`` of the figure's 95 % interval, or ``-`` where none was measured."""
+    ci = interval(block, key)
+    if ci is None:
+        return "-"
+    lo, hi = (format(v, fmt) for v in ci)
+    if key == "balanced_accuracy":
+        lo, hi = lo.removeprefix("0"), hi.removeprefix("0")  # ".95": the column stays narrow
+    if fmt.endswith("%"):
+        lo = lo.removesuffix("%")  # one % sign for both ends keeps the column narrow
+    return f"[{lo},{hi}]"
+
+
+def _bracket(block: dict[str, Any], key: str) -> str:
+    """`` [lo,hi]`` where the figure has an interval, else nothing."""
+    return f" {_ci(block, key, '.2f')}" if interval(block, key) is not None else ""
+
+
+def _with_ci(block: dict[str, Any], key: str, fmt: str, ci_fmt: str | None = None) -> str:
+    """The value over its interval (two lines, so the table stays 80 columns wide)."""
+    return f"{_fmt(block.get(key), fmt)}\n{_ci(block, key, ci_fmt or fmt)}"
+
+
 def summary_table(metrics: dict[str, Any], promotion: dict[str, Any] | None) -> Any:
-    """A Rich table of the libraries in ``metrics`` (reports/metrics.json), 80 columns wide."""
+    """A Rich table of the libraries in ``metrics`` (reports/metrics.json), 80
+    columns wide: each headline value over its 95 % interval (latency: the p95's)."""
     from contactguard.console import compact_table
 
     select_by = (promotion or {}).get("select_by") or "cross-validated"
     table = compact_table(
-        f"Unseen sessions against vision labels; CV = {select_by} cross-validation score",
+        f"Unseen sessions, 95 % interval under each value; CV = {select_by} cross-validation score",
         (
             ("library", False),
             ("ver", True),
@@ -44,7 +69,6 @@ def summary_table(metrics: dict[str, Any], promotion: dict[str, Any] | None) -> 
             ("latency ms\nmed/p95", True),
             ("missed", True),
             ("FA/min", True),
-            ("fit s", True),
             ("gates", False),
             ("alias", False),
         ),
@@ -61,15 +85,33 @@ def summary_table(metrics: dict[str, Any], promotion: dict[str, Any] | None) -> 
             lib,
             _fmt(m.get("version"), ".0f"),
             _fmt(m.get("cv_score"), ".4f"),
-            _fmt(o.get("balanced_accuracy"), ".3f"),
-            f"{_fmt(o.get('latency_median_ms'), '.0f')}/{_fmt(o.get('latency_p95_ms'), '.0f')}",
-            _fmt(o.get("missed_share"), ".1%"),
-            _fmt(o.get("false_alarms_per_min"), ".2f"),
-            _fmt(m.get("fit_time_s"), ".1f"),
+            _with_ci(o, "balanced_accuracy", ".3f", ".2f"),
+            f"{_fmt(o.get('latency_median_ms'), '.0f')}/{_fmt(o.get('latency_p95_ms'), '.0f')}\n"
+            + _ci(o, "latency_p95_ms", ".0f"),
+            _with_ci(o, "missed_share", ".1%", ".0%"),
+            _with_ci(o, "false_alarms_per_min", ".2f", ".1f"),
             "pass" if m.get("gates_passed") else "[red]fail[/]",
             alias,
         )
     return table
+
+
+def summary_notes(metrics: dict[str, Any]) -> str:
+    """What the table's figures are measured against, and how far to trust them."""
+    libs = libraries(metrics)
+    first = next(iter(libs.values()))["overall"] if libs else {}
+    reference = "ground truth" if first.get("events_vs_ground_truth") else "the vision label"
+    notes = [
+        f"latency: from the contact's onset in {reference} (negative: the alarm came first), "
+        "interval of the p95; "
+        "FA/min: false alarms per minute of free motion",
+        "95 % intervals: missed Wilson, FA/min exact Poisson, latency bootstrap over "
+        "events, bal.acc bootstrap over sessions",
+    ]
+    n_sessions = first.get("n_sessions")
+    if isinstance(n_sessions, (int, float)) and n_sessions < 10:
+        notes.append(f"only {n_sessions:.0f} unseen sessions: the balanced-accuracy interval is rough")
+    return "\n".join(notes)
 
 
 def libraries(metrics: dict[str, Any]) -> dict[str, dict[str, Any]]:
@@ -96,19 +138,14 @@ def register(app: typer.Typer) -> None:
             raise ContactguardError(f"{metrics_path}: holds no library results; rerun 'dvc repro evaluate'")
         console = Console()
         console.print(summary_table(metrics, promotion))
-        console.print(
-            "latency: from the label's onset (negative: before the camera saw it); "
-            "FA/min: false alarms per minute of free motion",
-            markup=False,
-            highlight=False,
-        )
+        console.print(summary_notes(metrics), markup=False, highlight=False)
         cv_gates = (promotion or {}).get("cv_gates") or {}
         if cv_gates.get("enabled"):
-            oof = {lib: (m.get("out_of_fold") or {}).get("false_alarms_per_min") for lib, m in libraries(metrics).items()}
+            oof = {lib: m.get("out_of_fold") or {} for lib, m in libraries(metrics).items()}
             eligible = cv_gates.get("eligible") or []
             console.print(
                 "out of fold (offline, each placement unseen), FA/min: "
-                + ", ".join(f"{lib} {_fmt(v, '.2f')}" for lib, v in oof.items())
+                + ", ".join(f"{lib} {_fmt(o.get('false_alarms_per_min'), '.2f')}{_bracket(o, 'false_alarms_per_min')}" for lib, o in oof.items())
                 + (f"; may win: {', '.join(eligible)}" if eligible else "; none passes the gates, so the best CV wins"),
                 markup=False,
                 highlight=False,

@@ -8,17 +8,31 @@ from contactguard.section import Section
 
 
 class GatesConfig(Section):
-    """What the winner must reach on the unseen sessions (vision labels) to become champion.
+    """What a library must reach out of fold to be chosen, and the winner on the
+    unseen sessions to become champion (point values; event figures against
+    ground truth where every session of the block recorded it).
 
     A gate set to null is not checked.
     """
 
-    min_balanced_accuracy: float | None = Field(default=0.8, ge=0, le=1)
-    max_false_alarms_per_min: float | None = Field(default=2.0, ge=0)
-    max_missed_share: float | None = Field(default=0.2, ge=0, le=1)
-    max_latency_p95_ms: float | None = Field(default=1000.0, gt=0)
-    # the weakest obstacle kind: a detector that is deaf to hands must not ship
-    min_kind_balanced_accuracy: float | None = Field(default=None, ge=0, le=1)
+    min_balanced_accuracy: float | None = Field(default=0.9, ge=0, le=1)
+    max_false_alarms_per_min: float | None = Field(default=1.0, ge=0)
+    max_missed_share: float | None = Field(default=0.02, ge=0, le=1)
+    max_latency_p95_ms: float | None = Field(default=150.0, gt=0)
+    # every kind (unseen: obstacle material; out of fold: placements, probe,
+    # free sweeps): a detector that is deaf to hands must not ship. A kind with
+    # no contact has no balanced accuracy; there its specificity (1 - alarm
+    # share of free motion) must reach this and its false alarms the bound above
+    min_kind_balanced_accuracy: float | None = Field(default=0.9, ge=0, le=1)
+
+
+class IntervalsConfig(Section):
+    """The bootstrap behind the latency and balanced-accuracy intervals (95 %)."""
+
+    # percentile bootstrap resamples; 2000 keeps the 2.5/97.5 % ends stable to a few ms
+    n_resamples: int = Field(default=2000, ge=100)
+    # fixed, so that a report is the same on every run
+    seed: int = 0
 
 
 class EventsConfig(Section):
@@ -35,6 +49,7 @@ class EventsConfig(Section):
 class EvaluateConfig(Section):
     gates: GatesConfig = GatesConfig()
     events: EventsConfig = EventsConfig()
+    intervals: IntervalsConfig = IntervalsConfig()
     # the winner is the best cross-validated score among the libraries whose
     # out-of-fold (grouped) predictions on the offline sessions pass the gates
     # (metadata.json cv.out_of_fold); all of them when none does. The unseen

@@ -8,8 +8,10 @@ The unseen table is docs/architecture.md's ``data/processed/unseen.parquet``:
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -17,7 +19,8 @@ import pandas as pd
 from contactguard.decision import Thresholds, apply_hysteresis
 from contactguard.errors import DatasetError
 from contactguard.evaluation.config import EvaluateConfig
-from contactguard.evaluation.metrics import decision_metrics, pool, sample_metrics, stream_events
+from contactguard.evaluation.intervals import balanced_accuracy_interval, confusion_counts, event_intervals
+from contactguard.evaluation.metrics import decision_metrics, headline_events, pool, sample_metrics, stream_events
 
 REQUIRED_COLUMNS = ("session_id", "material", "t_ns", "label", "gt_contact")
 
@@ -88,9 +91,10 @@ def traces_for(
 
 def _block(
     traces: list[SessionTrace], reference: Callable[[SessionTrace], np.ndarray | None], cfg: EvaluateConfig
-) -> dict[str, float] | None:
-    """Sample and event metrics of ``traces`` against one reference (vision or truth)."""
-    ys, ps, ds, streams = [], [], [], []
+) -> dict[str, Any] | None:
+    """Sample and event metrics of ``traces`` against one reference (vision or
+    truth), each headline figure with its 95 % interval (:mod:`.intervals`)."""
+    ys, ps, ds, streams, counts = [], [], [], [], []
     for tr in traces:
         y = reference(tr)
         if y is None:
@@ -103,20 +107,26 @@ def _block(
         ps.append(p)
         ds.append(d)
         streams.append(stream_events(y, d, t, cfg.events))
+        finite = np.isfinite(p)  # as sample_metrics: NaN probabilities are left out
+        counts.append(confusion_counts(y[finite], p[finite] >= cfg.sample_threshold))
     if not ys:
         return None
     y_all, p_all, d_all = np.concatenate(ys), np.concatenate(ps), np.concatenate(ds)
-    return (
+    out: dict[str, Any] = (
         sample_metrics(y_all, p_all, cfg.sample_threshold)
         | decision_metrics(y_all, d_all)
         | pool(streams)
+        | event_intervals(streams, cfg.intervals)
         | {"n_sessions": float(len(ys))}
     )
+    if "balanced_accuracy" in out:
+        out |= balanced_accuracy_interval(counts, cfg.intervals)
+    return out
 
 
 def _overall_and_by_kind(
     traces: list[SessionTrace], reference: Callable[[SessionTrace], np.ndarray | None], cfg: EvaluateConfig
-) -> dict[str, dict] | None:
+) -> dict[str, Any] | None:
     overall = _block(traces, reference, cfg)
     if overall is None:
         return None
@@ -136,13 +146,26 @@ def _truth(tr: SessionTrace) -> np.ndarray | None:
     return tr.ground_truth
 
 
+def _headline(vision: dict[str, Any], truth: dict[str, Any] | None) -> dict[str, Any]:
+    """``overall`` and ``by_kind`` of :func:`headline_events`: event figures against
+    ground truth where each block's sessions all recorded it, ``*_vision`` beside them."""
+    truth_kinds = (truth or {}).get("by_kind", {})
+    return {
+        "overall": headline_events(vision["overall"], (truth or {}).get("overall")),
+        "by_kind": {k: headline_events(b, truth_kinds.get(k)) for k, b in vision["by_kind"].items()},
+    }
+
+
 def evaluate_traces(library: str, thresholds: Thresholds, traces: list[SessionTrace], cfg: EvaluateConfig) -> ModelEvaluation:
-    """Metrics against the vision labels (``overall``, ``by_kind``) and, where any
-    session recorded it, the ground truth (``ground_truth``)."""
+    """``overall`` and ``by_kind``: sample figures against the vision labels (as in
+    the paper), event figures against the ground truth where every session of the
+    block recorded it (``events_vs_ground_truth``) and against the vision labels
+    as ``<figure>_vision``; ``ground_truth``: every figure against the truth,
+    where any session recorded it."""
     vision = _overall_and_by_kind(traces, _vision, cfg)
     assert vision is not None  # every trace has vision labels
-    metrics: dict[str, dict] = dict(vision)
     truth = _overall_and_by_kind(traces, _truth, cfg)
+    metrics: dict[str, dict] = _headline(vision, truth)
     if truth is not None:
         metrics["ground_truth"] = truth
     return ModelEvaluation(library, thresholds, metrics, traces)
@@ -159,6 +182,19 @@ def evaluate_model(
     return evaluate_traces(library, thresholds, traces_for(table, probability, thresholds), cfg)
 
 
+def session_kind(placement_id: str) -> str:
+    """The kind of an offline session from its placement id: ``p<i>`` an obstacle
+    placement, ``probe<i>`` the stylus session, ``free<i>`` free sweeps with the
+    obstacle removed; any other id is its own kind."""
+    pid = str(placement_id)
+    for prefix, kind in (("probe", "probe"), ("free", "free")):
+        if pid.startswith(prefix):
+            return kind
+    if re.fullmatch(r"p\d+", pid):
+        return "placement"
+    return pid
+
+
 def out_of_fold_metrics(
     sessions: np.ndarray,
     t_ns: np.ndarray,
@@ -166,29 +202,38 @@ def out_of_fold_metrics(
     probability: np.ndarray,
     thresholds: Thresholds,
     cfg: EvaluateConfig,
-) -> dict[str, float] | None:
+    ground_truth: np.ndarray | None = None,
+    placements: np.ndarray | None = None,
+) -> dict[str, Any] | None:
     """The ``overall`` block of :func:`evaluate_traces` for out-of-fold
     probabilities of the offline sessions (each row predicted by a model that
-    did not see its placement), against the vision labels: the figures the
-    gates read, measured without the unseen sessions."""
+    did not see its placement), with ``by_kind`` (:func:`session_kind` of each
+    session's ``placements``) nested in it: the figures the gates read,
+    measured without the unseen sessions. Event figures are against
+    ``ground_truth`` (-1: none) where every session has it."""
     sessions = np.asarray(sessions)
     traces = []
     for sid in np.unique(sessions):
         idx = np.flatnonzero(sessions == sid)
         idx = idx[np.argsort(t_ns[idx], kind="stable")]
         t, p = np.asarray(t_ns[idx], dtype=np.int64), np.asarray(probability[idx], dtype=np.float64)
+        gt = None if ground_truth is None else np.asarray(ground_truth[idx], dtype=np.int8)
         traces.append(
             SessionTrace(
                 session_id=str(sid),
-                material="offline",
+                material="offline" if placements is None else session_kind(placements[idx[0]]),
                 t_ns=t,
                 probability=p,
                 decision=apply_hysteresis(p, t, thresholds),
                 label=np.asarray(label[idx], dtype=np.int8),
-                ground_truth=None,
+                ground_truth=gt if gt is not None and (gt >= 0).any() else None,
             )
         )
-    return _block(traces, _vision, cfg)
+    vision = _overall_and_by_kind(traces, _vision, cfg)
+    if vision is None:
+        return None
+    metrics = _headline(vision, _overall_and_by_kind(traces, _truth, cfg))
+    return metrics["overall"] | ({"by_kind": metrics["by_kind"]} if placements is not None else {})
 
 
 def label_quality(table: pd.DataFrame, cfg: EvaluateConfig) -> dict[str, dict] | None:
@@ -223,7 +268,7 @@ def label_quality(table: pd.DataFrame, cfg: EvaluateConfig) -> dict[str, dict] |
             ls.append(lab)
             streams.append(stream_events(y, lab, t, cfg.events))
         y_all, l_all = np.concatenate(ys), np.concatenate(ls)
-        out = sample_metrics(y_all, l_all.astype(float), 0.5) | pool(streams)
+        out = sample_metrics(y_all, l_all.astype(float), 0.5) | pool(streams) | event_intervals(streams, cfg.intervals)
         # a 0/1 "probability" makes AUCs and Brier meaningless for a label
         for key in ("roc_auc", "pr_auc", "brier", "n_nan"):
             out.pop(key, None)

@@ -13,6 +13,7 @@ nanoseconds of one continuous stream (one session), sorted.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -126,11 +127,47 @@ def pool(streams: list[StreamEvents]) -> dict[str, float]:
     }
     if n_events:
         out["missed_share"] = n_missed / n_events
+        out["detected_share"] = 1.0 - n_missed / n_events
     if lat:
         out["latency_median_ms"] = float(np.median(lat))
         out["latency_p95_ms"] = float(np.percentile(lat, 95))
     if free_s > 0:
         out["false_alarms_per_min"] = n_false / (free_s / 60.0)
+    return out
+
+
+# what :func:`pool` (and its intervals) measure; the rest of a block is sample level
+EVENT_FIGURES = (
+    "n_events",
+    "n_missed",
+    "n_false_alarms",
+    "free_motion_min",
+    "missed_share",
+    "detected_share",
+    "latency_median_ms",
+    "latency_p95_ms",
+    "false_alarms_per_min",
+)
+VISION_SUFFIX = "_vision"
+
+
+def is_event_key(key: str) -> bool:
+    """An event figure or its interval (``<figure>_ci95``)."""
+    return key in EVENT_FIGURES or key.removesuffix("_ci95") in EVENT_FIGURES
+
+
+def headline_events(vision: dict[str, Any], truth: dict[str, Any] | None) -> dict[str, Any]:
+    """One block whose event figures are against ground truth where ``truth``
+    covers the same sessions, else against the vision labels
+    (``events_vs_ground_truth`` 1 or 0), and whose vision-label event figures
+    are kept beside them with the suffix ``_vision``. Sample-level figures stay
+    against the vision labels (the paper's reference)."""
+    out = {k: v for k, v in vision.items() if not is_event_key(k)}
+    out |= {k + VISION_SUFFIX: v for k, v in vision.items() if is_event_key(k)}
+    use_truth = truth is not None and truth.get("n_sessions") == vision.get("n_sessions")
+    source = truth if use_truth and truth is not None else vision
+    out |= {k: v for k, v in source.items() if is_event_key(k)}
+    out["events_vs_ground_truth"] = 1.0 if use_truth else 0.0
     return out
 
 

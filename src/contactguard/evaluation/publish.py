@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pandas as pd
 
+from contactguard.evaluation.intervals import HEADLINE, with_interval
 from contactguard.evaluation.report import Decision, LibraryResult
 from contactguard.tracking import registry
 from contactguard.tracking.runs import flatten, git_commit, stage_run
@@ -27,7 +28,8 @@ if TYPE_CHECKING:
     from contactguard.config import MlflowConfig
     from contactguard.evaluation.models import TrainedModel
 
-# the unseen figures every version carries as tags (overall, vision labels)
+# the unseen and out-of-fold figures every version carries as tags (overall;
+# events against ground truth where recorded); HEADLINE ones hold "value [lo, hi]"
 TAGGED = (
     "balanced_accuracy",
     "accuracy",
@@ -48,7 +50,19 @@ def metric_key(key: str) -> str:
 
 
 def numeric_metrics(metrics: dict[str, Any]) -> dict[str, float]:
-    return {metric_key(k): float(v) for k, v in flatten(metrics).items() if isinstance(v, (int, float)) and np.isfinite(v)}
+    """Every finite number of a nested metrics dict; an interval ``[lo, hi]`` becomes ``<key>_lo``, ``<key>_hi``."""
+    flat: dict[str, Any] = {}
+    for k, v in flatten(metrics).items():
+        if isinstance(v, (list, tuple)) and len(v) == 2:
+            flat[f"{k}_lo"], flat[f"{k}_hi"] = v
+        else:
+            flat[k] = v
+    return {metric_key(k): float(v) for k, v in flat.items() if isinstance(v, (int, float)) and np.isfinite(v)}
+
+
+def _tag(block: dict[str, Any], key: str) -> Any:
+    """A headline figure as ``"value [lo, hi]"`` (one tag, its 95 % interval beside it)."""
+    return with_interval(block, key, ".4g") if key in HEADLINE else block[key]
 
 
 def version_tags(r: LibraryResult, commit: str | None) -> dict[str, Any]:
@@ -67,14 +81,14 @@ def version_tags(r: LibraryResult, commit: str | None) -> dict[str, Any]:
     }
     for key in TAGGED:
         if key in overall:
-            tags[f"unseen.{key}"] = overall[key]
+            tags[f"unseen.{key}"] = _tag(overall, key)
     oof = (r.metadata.get("cv") or {}).get("out_of_fold") or {}
     for key in TAGGED:
         if key in oof:
-            tags[f"out_of_fold.{key}"] = oof[key]
+            tags[f"out_of_fold.{key}"] = _tag(oof, key)
     for kind, block in r.evaluation.metrics["by_kind"].items():
         if "balanced_accuracy" in block:
-            tags[metric_key(f"unseen.{kind}.balanced_accuracy")] = block["balanced_accuracy"]
+            tags[metric_key(f"unseen.{kind}.balanced_accuracy")] = _tag(block, "balanced_accuracy")
     return tags
 
 

@@ -12,6 +12,8 @@ import pandas as pd
 
 from contactguard.evaluation.config import EvaluateConfig
 from contactguard.evaluation.evaluate import ModelEvaluation
+from contactguard.evaluation.intervals import SUFFIX, with_interval
+from contactguard.evaluation.metrics import VISION_SUFFIX, is_event_key
 from contactguard.evaluation.selection import CvScore
 
 
@@ -75,13 +77,16 @@ def _clean(d: dict[str, Any]) -> dict[str, Any]:
             out[k] = int(v)
         elif isinstance(v, (int, float)) and math.isfinite(v):
             out[k] = v
+        elif isinstance(v, (list, tuple)) and v and all(isinstance(x, (int, float)) and math.isfinite(x) for x in v):
+            out[k] = [float(x) for x in v]  # a 95 % interval [lo, hi]
     return out
 
 
 def metrics_document(
     results: list[LibraryResult], decision: Decision, label_quality: dict[str, dict] | None
 ) -> dict[str, Any]:
-    """reports/metrics.json: per library (and per obstacle kind) figures, nested numbers only."""
+    """reports/metrics.json: per library (and per obstacle kind) figures, nested
+    numbers only (an interval is a ``[lo, hi]`` list beside its figure, ``<figure>_ci95``)."""
     doc: dict[str, Any] = {}
     for r in results:
         entry: dict[str, Any] = {
@@ -166,10 +171,45 @@ FIGURE_COLUMNS = [
 ]
 
 
-def _figures_table(blocks: dict[str, dict[str, float]]) -> list[str]:
+def _cell(block: dict[str, Any], key: str, fmt: str) -> str:
+    """The figure with its 95 % interval where one was measured."""
+    return with_interval(block, key, fmt) or "n/a"
+
+
+def _figures_table(blocks: dict[str, dict[str, Any]], suffix: str = "") -> list[str]:
+    """One row per block; ``suffix`` picks the event figures of another reference (``_vision``)."""
+
+    def key(k: str) -> str:
+        return k + suffix if suffix and is_event_key(k) else k
+
     return _table(
         ["", *(c[1] for c in FIGURE_COLUMNS)],
-        [[name, *(_f(b.get(k), fmt) for k, _, fmt in FIGURE_COLUMNS)] for name, b in blocks.items()],
+        [[name, *(_cell_suffixed(b, key(k), fmt) for k, _, fmt in FIGURE_COLUMNS)] for name, b in blocks.items()],
+    )
+
+
+def _cell_suffixed(block: dict[str, Any], key: str, fmt: str) -> str:
+    # a suffixed figure keeps its interval under <figure>_ci95<suffix> (metrics.headline_events)
+    if key.endswith(VISION_SUFFIX):
+        base = key.removesuffix(VISION_SUFFIX)
+        value, ci = block.get(key), block.get(base + SUFFIX + VISION_SUFFIX)
+        return _cell({base: value, base + SUFFIX: ci} if value is not None else {}, base, fmt)
+    return _cell(block, key, fmt)
+
+
+EVENT_COLUMNS = [
+    ("n_events", "contacts", ".0f"),
+    ("missed_share", "missed", ".1%"),
+    ("false_alarms_per_min", "false alarms/min", ".2f"),
+    ("latency_median_ms", "latency med. (ms)", ".0f"),
+    ("latency_p95_ms", "latency p95 (ms)", ".0f"),
+]
+
+
+def _events_table(blocks: dict[str, dict[str, Any]], suffix: str = "") -> list[str]:
+    return _table(
+        ["", *(c[1] for c in EVENT_COLUMNS)],
+        [[name, *(_cell_suffixed(b, k + suffix, fmt) for k, _, fmt in EVENT_COLUMNS)] for name, b in blocks.items()],
     )
 
 
@@ -256,10 +296,13 @@ def model_card(
     if oof:
         lines.append(
             "Out of fold (each offline sample predicted by a model that did not see its placement, with the "
-            f"hysteresis below): balanced accuracy {_f(oof.get('balanced_accuracy'))}, "
-            f"{_f(oof.get('false_alarms_per_min'), '.2f')} false alarms per minute, "
-            f"{_f(oof.get('n_missed'), '.0f')} of {_f(oof.get('n_events'), '.0f')} contacts missed."
+            f"hysteresis below; events against {_reference(oof)}; 95 % intervals in brackets): balanced accuracy "
+            f"{_cell(oof, 'balanced_accuracy', '.3f')}, {_cell(oof, 'false_alarms_per_min', '.2f')} false alarms "
+            f"per minute, {_f(oof.get('n_missed'), '.0f')} of {_f(oof.get('n_events'), '.0f')} contacts missed "
+            f"({_cell(oof, 'missed_share', '.1%')}), latency p95 {_cell(oof, 'latency_p95_ms', '.0f')} ms."
         )
+        if oof.get("by_kind"):
+            lines += ["", "Out of fold by kind of offline session:", "", *_figures_table(oof["by_kind"])]
     th = ev.thresholds
     lines += [
         "",
@@ -271,20 +314,30 @@ def model_card(
         "",
         "## Results on unseen sessions",
         "",
-        "Against the vision labels (the paper's reference):",
+        "Sample figures (accuracy, balanced accuracy, F1, AUCs, Brier) against the vision labels, as in the "
+        f"paper; event figures (contacts, missed, false alarms, latency) against {_reference(overall)}. "
+        "95 % intervals in brackets: missed share Wilson, false alarms per minute exact Poisson, latency "
+        f"bootstrapped over events, balanced accuracy bootstrapped over the {_f(overall.get('n_sessions'), '.0f')} "
+        "sessions (none where a kind has one session).",
         "",
         *_figures_table({"all": overall, **ev.metrics["by_kind"]}),
+        "",
+        "Event figures against the vision labels (the camera's onset, quantised to its frames):",
+        "",
+        *_events_table({"all": overall, **ev.metrics["by_kind"]}, VISION_SUFFIX),
         "",
     ]
     gt = ev.metrics.get("ground_truth")
     if gt:
-        lines += ["Against the simulator's ground truth:", "", *_figures_table({"all": gt["overall"], **gt["by_kind"]}), ""]
+        lines += ["Every figure against the simulator's ground truth:", "", *_figures_table({"all": gt["overall"], **gt["by_kind"]}), ""]
     lines += [
         f"A contact is a run of collision labels (runs closer than {cfg.events.merge_gap_s:g} s merged, "
         f"shorter than {cfg.events.min_duration_s:g} s ignored); it is detected when the alarm is on within "
         f"{cfg.events.match_tolerance_s:g} s of it, latency counted from its first labelled sample (negative: "
         "the alarm came before the camera saw the contact). False alarms are alarms that touch no contact, per "
-        "minute of labelled free motion.",
+        "minute of labelled free motion. A vision-label onset is quantised to the camera's frames: it is up to "
+        "one frame period (33 ms at 30 Hz) late, plus the error of the camera-offset estimate, so a latency "
+        "against the vision labels is that much shorter (or more negative) than against ground truth.",
         "",
         "## Libraries compared",
         "",
@@ -298,10 +351,10 @@ def model_card(
                     r.library,
                     str(r.version or "n/a"),
                     _f(r.cv.mean, ".4f"),
-                    _f(((r.metadata.get("cv") or {}).get("out_of_fold") or {}).get("false_alarms_per_min"), ".2f"),
-                    _f(r.evaluation.metrics["overall"].get("balanced_accuracy")),
-                    _f(r.evaluation.metrics["overall"].get("latency_p95_ms"), ".0f"),
-                    _f(r.evaluation.metrics["overall"].get("false_alarms_per_min"), ".2f"),
+                    _cell(((r.metadata.get("cv") or {}).get("out_of_fold") or {}), "false_alarms_per_min", ".2f"),
+                    _cell(r.evaluation.metrics["overall"], "balanced_accuracy", ".3f"),
+                    _cell(r.evaluation.metrics["overall"], "latency_p95_ms", ".0f"),
+                    _cell(r.evaluation.metrics["overall"], "false_alarms_per_min", ".2f"),
                     _f(r.metadata.get("fit_time_s"), ".1f"),
                     "pass" if not r.failures else "fail: " + "; ".join(r.failures),
                 ]
@@ -336,6 +389,10 @@ def model_card(
     return "\n".join(lines)
 
 
+def _reference(block: dict[str, Any]) -> str:
+    return "the simulator's ground truth" if block.get("events_vs_ground_truth") else "the vision labels"
+
+
 def known_limits(result: LibraryResult, cfg: EvaluateConfig, label_quality: dict[str, dict] | None) -> list[str]:
     """Fixed caveats of the method plus the weaknesses this evaluation measured."""
     ev = result.evaluation
@@ -354,6 +411,12 @@ def known_limits(result: LibraryResult, cfg: EvaluateConfig, label_quality: dict
             out.append(f"Weak on {kind}: balanced accuracy {bacc:.3f} (gate {cfg.gates.min_balanced_accuracy:g}).")
         if block.get("missed_share", 0) > 0:
             out.append(f"Missed {block['missed_share']:.0%} of {kind} contacts ({block['n_missed']:.0f} of {block['n_events']:.0f}).")
+    n_sessions = ev.metrics["overall"].get("n_sessions", 0)
+    if n_sessions < 10:
+        out.append(
+            f"Balanced accuracy's interval is a bootstrap over only {n_sessions:.0f} unseen sessions "
+            "(none per kind with one session): read it as rough."
+        )
     if result.failures:
         out.append("Failed gates: " + "; ".join(result.failures) + ".")
     if label_quality and label_quality["overall"].get("balanced_accuracy", 1.0) < 0.95:

@@ -88,20 +88,32 @@ def _fmt(x: float) -> str:
 
 def cv_gate_failures(metadata: dict[str, Any], gates: GatesConfig) -> list[str]:
     """:func:`gate_failures` of a trained model's out-of-fold figures
-    (``metadata["cv"]["out_of_fold"]``); not measured fails every gate. The
-    per-kind gate does not apply: the offline sessions hold one kind."""
+    (``metadata["cv"]["out_of_fold"]``, its ``by_kind``: obstacle placements,
+    probe, free sweeps); not measured fails every gate, and so does a model
+    trained before out of fold was measured per kind when the per-kind gate is on."""
     oof = (metadata.get("cv") or {}).get("out_of_fold")
     if not oof:
         return ["out-of-fold figures not measured (set model.oof_max_rows: null and rerun train)"]
-    return gate_failures({"overall": oof}, gates)
+    if gates.min_kind_balanced_accuracy is not None and not oof.get("by_kind"):
+        return ["out-of-fold figures per kind not measured (rerun train)"]
+    return gate_failures({"overall": oof, "by_kind": oof.get("by_kind", {})}, gates)
+
+
+def is_contact_free(block: dict[str, Any]) -> bool:
+    """A kind whose reference (ground truth where recorded) holds no contact event: free sweeps."""
+    return block.get("n_events") == 0
 
 
 def gate_failures(metrics: dict[str, Any], gates: GatesConfig) -> list[str]:
     """Why a model may not be champion, one phrase per failed gate (empty: it passes).
 
-    ``metrics`` is one library's evaluation (``overall`` and ``by_kind``
-    against the vision labels). A gate whose figure could not be measured
-    fails: an unmeasured safety figure is not a passed one.
+    ``metrics`` is one library's evaluation (``overall`` and ``by_kind``;
+    event figures against ground truth where recorded). Gates read the point
+    values; the intervals beside them say how sure the verdict is. A kind
+    without any contact (free sweeps) has no balanced accuracy: it must reach
+    the per-kind bound in specificity (1 - ``alarm_share_free_motion``) and
+    stay within the false-alarm bound. A gate whose figure could not be
+    measured fails: an unmeasured safety figure is not a passed one.
     """
     overall = metrics.get("overall", {})
     out: list[str] = []
@@ -128,5 +140,10 @@ def gate_failures(metrics: dict[str, Any], gates: GatesConfig) -> list[str]:
     at_most(overall.get("latency_p95_ms"), gates.max_latency_p95_ms, "p95 detection latency (ms)")
     if gates.min_kind_balanced_accuracy is not None:
         for kind, block in sorted(metrics.get("by_kind", {}).items()):
-            at_least(block.get("balanced_accuracy"), gates.min_kind_balanced_accuracy, f"balanced accuracy on {kind}")
+            if is_contact_free(block):
+                share = block.get("alarm_share_free_motion")
+                at_least(None if share is None else 1.0 - share, gates.min_kind_balanced_accuracy, f"specificity on {kind}")
+                at_most(block.get("false_alarms_per_min"), gates.max_false_alarms_per_min, f"false alarms per minute on {kind}")
+            else:
+                at_least(block.get("balanced_accuracy"), gates.min_kind_balanced_accuracy, f"balanced accuracy on {kind}")
     return out

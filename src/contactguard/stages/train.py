@@ -23,6 +23,7 @@ from contactguard.config import load_params
 from contactguard.decision import choose_thresholds
 from contactguard.errors import ModelError
 from contactguard.evaluation.evaluate import out_of_fold_metrics
+from contactguard.evaluation.intervals import flat_bounds
 from contactguard.io import atomic_path, sha256_file, write_json_atomically
 from contactguard.learners import METADATA_FILE, ONNX_FILE, build
 from contactguard.learners.base import Knobs, Learner
@@ -71,7 +72,11 @@ def fit_model(params: StageParams, library: str, data: OfflineData, report: dict
     # the gates' figures (events need every sample of a session in time order)
     whole = len(oof.y) == len(data.y) and oof.sessions is not None and oof.t_ns is not None
     oof_metrics = (
-        out_of_fold_metrics(oof.sessions, oof.t_ns, oof.y, p_oof, thresholds, params.evaluate) if whole else None
+        out_of_fold_metrics(
+            oof.sessions, oof.t_ns, oof.y, p_oof, thresholds, params.evaluate, oof.gt_contact, oof.groups
+        )
+        if whole
+        else None
     )
 
     learner = build(library, knobs, seed=params.seed, n_threads=params.model.n_threads)
@@ -187,6 +192,7 @@ def run(params: StageParams, library: str, data: OfflineData, log_mlflow: bool =
         oof = metadata["cv"]["out_of_fold"] or {}
         mlflow.log_metrics(
             {f"oof_{k}": v for k, v in oof.items() if k in OOF_LOGGED}
+            | flat_bounds(oof, OOF_LOGGED, prefix="oof_")
             | {
                 "fit_time_s": metadata["fit_time_s"],
                 "cv_score": metadata["cv"]["score"],

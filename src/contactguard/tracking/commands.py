@@ -28,8 +28,9 @@ def _client_and_name(name: str | None) -> tuple[Any, str, str]:
 
 def _f(tags: dict[str, str], key: str, fmt: str) -> str:
     try:
-        return format(float(tags[key]), fmt)
-    except (KeyError, ValueError):
+        # a headline tag reads "value [lo, hi]" (evaluation.publish); the table shows the value
+        return format(float(str(tags[key]).split()[0]), fmt)
+    except (KeyError, ValueError, IndexError):
         return "-"
 
 

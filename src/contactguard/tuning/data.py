@@ -33,6 +33,8 @@ class OfflineData:
     # where each row comes from, for event metrics (None when the table has no such columns)
     sessions: np.ndarray | None = None  # session_id per row
     t_ns: np.ndarray | None = None  # int64 sample time per row
+    # simulator truth per row (-1 where none), for event metrics only: never a feature
+    gt_contact: np.ndarray | None = None
 
     @property
     def feature_columns(self) -> list[str]:
@@ -43,6 +45,7 @@ class OfflineData:
             self.X[rows], self.y[rows], self.groups[rows], self.spec, self.data_hash, self.path,
             None if self.sessions is None else self.sessions[rows],
             None if self.t_ns is None else self.t_ns[rows],
+            None if self.gt_contact is None else self.gt_contact[rows],
         )
 
 
@@ -85,6 +88,7 @@ def from_frame(df: pd.DataFrame, spec: dict[str, Any], source: str = "offline", 
         X, y, df[group].astype(str).to_numpy(), spec, data_hash, Path(source),
         df["session_id"].astype(str).to_numpy() if timed else None,
         df["t_ns"].to_numpy(dtype=np.int64) if timed else None,
+        df["gt_contact"].to_numpy(dtype=np.int8) if "gt_contact" in df.columns else None,
     )
 
 
@@ -95,7 +99,7 @@ def load_offline(parquet: str | Path, spec_path: str | Path | None = None) -> Of
     spec = read_spec(spec_path or p.parent / DATASET_JSON)
     df = pd.read_parquet(p)
     data = from_frame(df, spec, str(p), file_sha256(p))
-    return OfflineData(data.X, data.y, data.groups, spec, data.data_hash, p, data.sessions, data.t_ns)
+    return OfflineData(data.X, data.y, data.groups, spec, data.data_hash, p, data.sessions, data.t_ns, data.gt_contact)
 
 
 def sample_rows(n_rows: int, max_rows: int | None, seed: int) -> np.ndarray:
