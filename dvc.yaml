@@ -111,11 +111,13 @@ stages:
       - src/contactguard/evaluation/config.py
       - src/contactguard/evaluation/evaluate.py
       - src/contactguard/evaluation/metrics.py
+      - src/contactguard/evaluation/intervals.py
     params:
       - seed
       - cv
       - model
       - evaluate.events
+      - evaluate.intervals
       - evaluate.sample_threshold
     outs:
       - models/${item.library}:

@@ -13,6 +13,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from contactguard.evaluation.evaluate import ModelEvaluation
+from contactguard.evaluation.intervals import interval
 
 DPI = 110
 
@@ -118,7 +119,7 @@ PER_KIND_PANELS = (
 
 
 def per_kind(evals: list[ModelEvaluation], path: Path) -> Path:
-    """Grouped bars per obstacle kind and library, one panel per figure of merit."""
+    """Grouped bars per obstacle kind and library, one panel per figure of merit, with 95 % intervals."""
     kinds = sorted({k for ev in evals for k in ev.metrics["by_kind"]})
     fig = Figure(figsize=(max(6, 1.6 * len(kinds) * len(PER_KIND_PANELS) / 1.5), 3.6), layout="constrained")
     axes = fig.subplots(1, len(PER_KIND_PANELS), squeeze=False)[0]
@@ -126,12 +127,20 @@ def per_kind(evals: list[ModelEvaluation], path: Path) -> Path:
     x = np.arange(len(kinds))
     for ax, (key, title) in zip(axes, PER_KIND_PANELS, strict=True):
         for i, ev in enumerate(evals):
-            vals = [ev.metrics["by_kind"].get(k, {}).get(key, np.nan) for k in kinds]
-            ax.bar(x + (i - (len(evals) - 1) / 2) * width, vals, width, label=ev.library)
+            blocks = [ev.metrics["by_kind"].get(k, {}) for k in kinds]
+            vals = np.array([b.get(key, np.nan) for b in blocks], dtype=float)
+            # the 95 % interval as an error bar (none where it was not measured)
+            cis = np.array([interval(b, key) or [np.nan, np.nan] for b in blocks], dtype=float).reshape(-1, 2)
+            yerr = np.clip(np.nan_to_num(np.stack([vals - cis[:, 0], cis[:, 1] - vals])), 0, None)
+            ax.bar(x + (i - (len(evals) - 1) / 2) * width, vals, width, yerr=yerr, capsize=2, label=ev.library)
         ax.set_xticks(x, kinds, rotation=20)
         ax.set_title(title, fontsize=9)
     axes[0].set_ylim(0, 1.05)
     axes[1].set_ylim(bottom=0, top=max(1.0, axes[1].get_ylim()[1]))
     axes[0].legend(fontsize=7)
-    fig.suptitle("Unseen sessions by obstacle kind (vision labels)", fontsize=10)
+    fig.suptitle(
+        "Unseen sessions by obstacle kind (balanced accuracy vs vision labels, events vs ground truth "
+        "where recorded; bars: 95 % intervals)",
+        fontsize=9,
+    )
     return _save(fig, path)

@@ -333,11 +333,12 @@ def model_card(
     lines += [
         f"A contact is a run of collision labels (runs closer than {cfg.events.merge_gap_s:g} s merged, "
         f"shorter than {cfg.events.min_duration_s:g} s ignored); it is detected when the alarm is on within "
-        f"{cfg.events.match_tolerance_s:g} s of it, latency counted from its first labelled sample (negative: "
-        "the alarm came before the camera saw the contact). False alarms are alarms that touch no contact, per "
-        "minute of labelled free motion. A vision-label onset is quantised to the camera's frames: it is up to "
-        "one frame period (33 ms at 30 Hz) late, plus the error of the camera-offset estimate, so a latency "
-        "against the vision labels is that much shorter (or more negative) than against ground truth.",
+        f"{cfg.events.match_tolerance_s:g} s of it, latency counted from its first sample in the reference "
+        "(negative: the alarm came before the contact's onset; against the vision labels, before the camera saw "
+        "it). False alarms are alarms that touch no contact, per minute of free motion. A vision-label onset is quantised to the camera's frames: it lies within "
+        "one frame period (33 ms at 30 Hz; ±17 ms with the default nearest-frame alignment) of the true onset, "
+        "plus the error of the camera-offset estimate, so a latency against the vision labels cannot resolve "
+        "less than that; the headline latency is against ground truth where recorded.",
         "",
         "## Libraries compared",
         "",
