@@ -172,7 +172,8 @@ def _receiver(port_q: Any, capacity: int, prefix: str, done: Any, result: Any) -
 def stream(onnx_bytes: bytes, channels: list[str], values: np.ndarray, rate_hz: float, duration_s: float, malformed: float) -> dict[str, Any]:
     from contactguard.online.config import RunnerConfig
     from contactguard.online.model import OnlineModel
-    from contactguard.online.runner import OscOut, Runner, build_detector
+    from contactguard.online.osc import OscOut
+    from contactguard.online.runner import Runner, build_detector
     from contactguard.online.sources import UdpSource
 
     ctx = mp.get_context("spawn")

@@ -19,7 +19,8 @@ import pytest
 
 from contactguard.errors import ContactguardError
 from contactguard.online.model import check_layout, load_model
-from contactguard.online.runner import OscOut, Runner, build_detector
+from contactguard.online.osc import OscOut
+from contactguard.online.runner import Runner, build_detector
 from contactguard.online.sources import LslSource
 from online.conftest import TinyModel, session
 from online.test_runner import PREFIX, Receiver, _cfg, _start, _wait_for

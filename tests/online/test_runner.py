@@ -17,7 +17,8 @@ from contactguard.decision import apply_hysteresis
 from contactguard.online import packet
 from contactguard.online.config import RunnerConfig, StreamConfig
 from contactguard.online.model import load_model
-from contactguard.online.runner import OscOut, Runner, build_detector, replay_trace
+from contactguard.online.osc import OscOut
+from contactguard.online.runner import Runner, build_detector, replay_trace
 from contactguard.online.sources import OscSource, ReplaySource, UdpSource
 from online.conftest import TinyModel, session
 
@@ -247,7 +248,7 @@ def test_osc_source_takes_floats_and_drops_the_rest() -> None:
 def test_probability_sent_is_clamped_and_never_nan(receiver: Receiver) -> None:
     out = OscOut("127.0.0.1", receiver.port)
     for p in (float("nan"), -0.5, 1.7, 0.25):
-        out.probability(p)
+        out.send("probability", p)
     out.close()
     assert _wait_for(lambda: len(receiver.values("probability")) == 4)
     assert receiver.values("probability") == [0.0, 0.0, 1.0, 0.25]

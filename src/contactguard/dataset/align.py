@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 
 from contactguard.dataset.config import AlignConfig, FeatureSpec
-from contactguard.dataset.features import feature_names, make_transform
+from contactguard.dataset.features import compute_stream, feature_names, make_transform
 from contactguard.dataset.offset import ClockEstimate, estimate_clock, fbg_bending_signal, image_signal
 from contactguard.errors import DatasetError
 
@@ -35,6 +35,11 @@ class SessionAlignment:
     report: dict[str, Any] = field(default_factory=dict)
     # the labelled samples' wavelengths (n, C), in the table's row order
     wavelength_nm: np.ndarray | None = None
+    # every FBG sample of the session, in time order (the temporal features'
+    # references can be unlabelled samples), and where the table's rows are in it
+    session_t_ns: np.ndarray | None = None
+    session_wavelength_nm: np.ndarray | None = None
+    rows: np.ndarray | None = None
 
 
 def require_columns(df: pd.DataFrame, needed: tuple[str, ...], source: str) -> None:
@@ -141,20 +146,29 @@ def align_session(
     if (gt >= 0).any():
         # measurement only: the aligned labels against the simulator's truth
         report["label_agreement_with_ground_truth"] = float(np.mean(table["label"].to_numpy()[gt >= 0] == gt[gt >= 0]))
-    result = SessionAlignment(table, report, w[rows])
+    result = SessionAlignment(table, report, w[rows], t_fbg, w, rows)
     return add_features(result, features or cfg.features, channel_names)
 
 
 def add_features(result: SessionAlignment, spec: FeatureSpec, channel_names: list[str]) -> SessionAlignment:
-    """The session's table with the feature columns of ``spec`` (after the id columns)."""
+    """The session's table with the feature columns of ``spec`` (after the id columns).
+
+    Temporal features are computed over every FBG sample of the session, as the
+    runner sees them, and then taken at the labelled rows.
+    """
     names = feature_names(spec, channel_names)
-    w = result.wavelength_nm if result.wavelength_nm is not None else np.empty((0, len(channel_names)))
-    feats = make_transform(spec, channel_names)(w) if len(w) else np.empty((0, len(names)))
+    if spec.temporal.enabled:
+        if result.session_t_ns is None or result.session_wavelength_nm is None or result.rows is None:
+            raise DatasetError("align: temporal features need the session's every sample (SessionAlignment.session_t_ns); use align_session")
+        feats = compute_stream(result.session_t_ns, result.session_wavelength_nm, spec, channel_names)[result.rows]
+    else:
+        w = result.wavelength_nm if result.wavelength_nm is not None else np.empty((0, len(channel_names)))
+        feats = make_transform(spec, channel_names)(w) if len(w) else np.empty((0, len(names)))
     table = result.table.drop(columns=[c for c in result.table.columns if c in names])
     at = len(ID_COLUMNS)
     block = pd.DataFrame(feats, columns=names, index=table.index)
     table = pd.concat([table.iloc[:, :at], block, table.iloc[:, at:]], axis=1)
-    return SessionAlignment(table, result.report, result.wavelength_nm)
+    return SessionAlignment(table, result.report, result.wavelength_nm, result.session_t_ns, result.session_wavelength_nm, result.rows)
 
 
 def fit_reference(

@@ -11,6 +11,46 @@ from pydantic import Field, model_validator
 from contactguard.section import Section
 
 
+class TemporalSpec(Section):
+    """Causal temporal features (``dataset.temporal``): for each lag, the change
+    of each base feature since the latest sample at least ``lag`` older, on
+    device time ``t_ns``. Off (no lags) by default."""
+
+    # each lag adds one delta per base feature: x(t) - x(ref), ref the latest
+    # sample at or before t - lag in the same segment (its first sample when
+    # none is that old); empty: no temporal features
+    lags_ms: tuple[float, ...] = ()
+    # the base features: "shape" (n<k>_shape_x/y and bend_norm_ppm; needs
+    # shape: true) or "bending" (n<k>_bend_x/y_ppm; needs bending: true)
+    of: Literal["shape", "bending"] = "shape"
+    # a segment restarts after a longer gap between valid samples (a device
+    # restart, a lost stream); a dropped sample or two keeps it. None: twice
+    # the largest lag
+    max_gap_ms: float | None = Field(default=None, gt=0)
+
+    @model_validator(mode="after")
+    def _positive_distinct_lags(self) -> TemporalSpec:
+        lags = self.lags_ms
+        if not all(math.isfinite(v) and v > 0 for v in lags) or len(set(lags)) != len(lags):
+            raise ValueError("temporal.lags_ms must be distinct, finite and positive (milliseconds)")
+        if lags and self.max_gap_ms is not None and self.max_gap_ms < max(lags):
+            raise ValueError("temporal.max_gap_ms must be at least the largest lag, or null (twice the largest lag)")
+        return self
+
+    @property
+    def enabled(self) -> bool:
+        return bool(self.lags_ms)
+
+    @property
+    def lags_ns(self) -> tuple[int, ...]:
+        return tuple(int(round(v * 1e6)) for v in self.lags_ms)
+
+    @property
+    def max_gap_ns(self) -> int:
+        gap_ms = self.max_gap_ms if self.max_gap_ms is not None else 2.0 * max(self.lags_ms, default=0.0)
+        return int(round(gap_ms * 1e6))
+
+
 class FeatureSpec(Section):
     """Which features a sample's wavelengths become (``dataset.features``).
 
@@ -42,12 +82,18 @@ class FeatureSpec(Section):
     # ln(lambda / 1550 nm). align fits it from the offline sessions' first
     # align.reference_window_s seconds when a non-raw feature is asked for
     reference_wavelength_nm: tuple[float, ...] | None = None
+    # causal changes of the shape or bending features over the last lags_ms,
+    # appended after the per-sample features (dataset.temporal); off by default
+    temporal: TemporalSpec = TemporalSpec()
 
     @model_validator(mode="after")
     def _positive_reference(self) -> FeatureSpec:
         ref = self.reference_wavelength_nm
         if ref is not None and not all(math.isfinite(v) and v > 0 for v in ref):
             raise ValueError("reference_wavelength_nm must be finite and positive, one per channel")
+        t = self.temporal
+        if t.enabled and not getattr(self, t.of):
+            raise ValueError(f"temporal.of is {t.of!r} but {t.of} is false; set {t.of}: true or choose the other base")
         return self
 
     @property

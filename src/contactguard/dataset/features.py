@@ -102,12 +102,38 @@ def _shape_names(channel_names: Sequence[str]) -> list[str]:
     return [f"n{n}_shape_{a}" for n in nodes for a in "xy"] + ["bend_norm_ppm"]
 
 
-def feature_names(spec: FeatureSpec | Mapping[str, Any], channel_names: Sequence[str]) -> list[str]:
-    """Column names of the features, in the transform's order: raw, differential, bending, shape."""
+def sample_feature_names(spec: FeatureSpec | Mapping[str, Any], channel_names: Sequence[str]) -> list[str]:
+    """Column names of the per-sample features, in the transform's order: raw, differential, bending, shape."""
     s = as_spec(spec)
     raw = list(channel_names) if s.raw else []
     shape = _shape_names(channel_names) if s.shape else []
     return raw + _log_maps(s, channel_names)[1] + shape
+
+
+def temporal_base(spec: FeatureSpec | Mapping[str, Any], channel_names: Sequence[str]) -> slice:
+    """Where the temporal features' base (``temporal.of``) sits among the per-sample features."""
+    s = as_spec(spec)
+    names = sample_feature_names(s, channel_names)
+    if s.temporal.of == "shape":
+        base = _shape_names(channel_names)
+    else:
+        base = [n for n in _log_maps(s, channel_names)[1] if "_bend_" in n]
+    first = names.index(base[0])
+    return slice(first, first + len(base))
+
+
+def temporal_names(spec: FeatureSpec | Mapping[str, Any], channel_names: Sequence[str]) -> list[str]:
+    """``<base>_d<lag>ms`` per lag (in ``lags_ms`` order), per base feature; empty when off."""
+    s = as_spec(spec)
+    if not s.temporal.enabled:
+        return []
+    base = sample_feature_names(s, channel_names)[temporal_base(s, channel_names)]
+    return [f"{b}_d{lag:g}ms" for lag in s.temporal.lags_ms for b in base]
+
+
+def feature_names(spec: FeatureSpec | Mapping[str, Any], channel_names: Sequence[str]) -> list[str]:
+    """Column names of all features: the per-sample ones, then the temporal ones."""
+    return sample_feature_names(spec, channel_names) + temporal_names(spec, channel_names)
 
 
 def make_transform(spec: FeatureSpec | Mapping[str, Any], channel_names: Sequence[str]) -> Transform:
@@ -174,5 +200,28 @@ def make_transform(spec: FeatureSpec | Mapping[str, Any], channel_names: Sequenc
 
 
 def compute(wavelength_nm: np.ndarray, spec: FeatureSpec | Mapping[str, Any], channel_names: Sequence[str]) -> np.ndarray:
-    """Features of many samples at once: ``make_transform(spec, channel_names)(wavelength_nm)``."""
+    """Per-sample features of many samples at once: ``make_transform(spec, channel_names)(wavelength_nm)``."""
     return make_transform(spec, channel_names)(wavelength_nm)
+
+
+def compute_stream(
+    t_ns: np.ndarray, wavelength_nm: np.ndarray, spec: FeatureSpec | Mapping[str, Any], channel_names: Sequence[str]
+) -> np.ndarray:
+    """All features (:func:`feature_names`) of one stream's samples, in time order:
+    the per-sample transform, then the temporal features over ``t_ns`` (int64, ns).
+
+    ``t_ns`` must hold every sample of the stream the features are for (the
+    online runner sees them all), not only the labelled ones: a temporal
+    feature's reference can be an unlabelled sample.
+    """
+    from contactguard.dataset.temporal import temporal_deltas
+
+    s = as_spec(spec)
+    per_sample = make_transform(s, channel_names)(wavelength_nm) if len(wavelength_nm) else np.empty((0, len(sample_feature_names(s, channel_names))))
+    if not s.temporal.enabled:
+        return per_sample
+    t = np.asarray(t_ns, dtype=np.int64)
+    if t.shape != (per_sample.shape[0],):
+        raise DatasetError(f"temporal features: {t.size} timestamps for {per_sample.shape[0]} samples; give one t_ns per sample")
+    deltas = temporal_deltas(t, per_sample[:, temporal_base(s, channel_names)], s.temporal.lags_ns, s.temporal.max_gap_ns)
+    return np.concatenate([per_sample, deltas], axis=1)

@@ -75,7 +75,8 @@ def register(app: typer.Typer) -> None:
         from rich.console import Console
 
         from contactguard.online.model import check_layout
-        from contactguard.online.runner import OscOut, Runner
+        from contactguard.online.osc import OscOut
+        from contactguard.online.runner import Runner
         from contactguard.online.sound import LivePlayer
         from contactguard.online.sources import LslSource, OscSource, ReplaySource, UdpSource, read_recording
 

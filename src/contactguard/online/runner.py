@@ -1,11 +1,8 @@
 """The online loop: one sample in, features, probability, hysteresis, OSC out.
 
-OSC messages (plain, no bundles), under ``runner.osc.prefix``:
-
-``/probability ,f``  every sample, in [0, 1], never NaN
-``/state ,i``        1 collision / 0 none: on every change and every ``status_repeat_s``
-``/sensor ,i``       1 ok / 0 lost (silent longer than ``sensor_timeout_s``): on change and every ``status_repeat_s``
-``/heartbeat ,i``    a counter, ``heartbeat_hz`` times a second
+Every per-sample computation is :meth:`Detector.step`, which the live loop
+(:class:`Runner`), :func:`replay_trace` (sonify, demo) all call. The OSC
+messages are declared in :mod:`contactguard.online.osc`.
 
 The runner starts with the sensor reported lost until the first valid sample:
 silence never means safe.
@@ -13,9 +10,6 @@ silence never means safe.
 
 from __future__ import annotations
 
-import ipaddress
-import socket
-import struct
 import threading
 import time
 from collections.abc import Callable
@@ -25,41 +19,69 @@ from typing import Any
 import numpy as np
 
 from contactguard.decision import Hysteresis, Thresholds
-from contactguard.errors import ConfigError
 from contactguard.online.config import RunnerConfig, ThresholdsConfig
 from contactguard.online.model import OnlineModel
+from contactguard.online.osc import OscOut
 from contactguard.online.predictor import Predictor, select_predictor
 
 
 class Detector:
-    """Raw wavelengths of one sample -> collision probability and state.
+    """Raw wavelengths of one sample -> features -> collision probability and state.
 
-    Features come from ``dataset.features.make_transform`` with the model's
-    spec, so the runner computes exactly what the model was trained on.
+    Per-sample features come from ``dataset.features.make_transform`` with the
+    model's spec; the temporal ones (``temporal.lags_ms``) from a
+    :class:`~contactguard.dataset.temporal.TemporalWindow` kept here, which
+    equals ``align``'s batch features on the same samples. :meth:`reset`
+    forgets the window and the hysteresis.
     """
 
     def __init__(self, model: OnlineModel, predictor: Predictor, thresholds: Thresholds) -> None:
-        from contactguard.dataset.features import make_transform
+        from contactguard.dataset.features import as_spec, feature_names, make_transform, sample_feature_names, temporal_base
+        from contactguard.dataset.temporal import TemporalWindow
 
+        spec = as_spec(model.features)
         self.model = model
         self.predictor = predictor
         self.thresholds = thresholds
-        self._transform = make_transform(model.features, model.channel_names)
+        self._transform = make_transform(spec, model.channel_names)
+        n_all = len(feature_names(spec, model.channel_names))
+        self._n_sample = len(sample_feature_names(spec, model.channel_names))
+        # float64 here (the predictor's input may be float32): the row align computes
+        self._row = np.zeros(n_all)
+        self._sample = self._row[: self._n_sample]
         self._x = predictor.x
         self._predict = predictor.predict
         self._hyst = Hysteresis(thresholds)
+        self._window: TemporalWindow | None = None
+        if spec.temporal.enabled:
+            base = self._sample[temporal_base(spec, model.channel_names)]
+            self._window = TemporalWindow(base.size, spec.temporal.lags_ns, spec.temporal.max_gap_ns, self._row[self._n_sample :])
+            self._base = base
+        self._features = self._row.view()
+        self._features.flags.writeable = False
         self.state = False
 
     def step(self, values: np.ndarray, t_ns: int) -> float:
         """Probability for the sample ``values`` (shape (C,), nm) at device time
-        ``t_ns``; updates :attr:`state`."""
-        self._x[:] = self._transform(values)[0]
+        ``t_ns``; updates :attr:`state` and :attr:`features`."""
+        self._sample[:] = self._transform(values)[0]
+        if self._window is not None:
+            self._window.update(t_ns, self._base)
+        self._x[:] = self._row
         p = self._predict()
         self.state = self._hyst.step(p, t_ns)
         return p
 
+    @property
+    def features(self) -> np.ndarray:
+        """The last sample's feature row (float64, the model's feature order), read-only."""
+        return self._features
+
     def reset(self) -> None:
         self._hyst.reset()
+        if self._window is not None:
+            self._window.reset()
+        self._row[:] = 0.0
         self.state = False
 
 
@@ -75,66 +97,6 @@ def build_detector(model: OnlineModel, cfg: RunnerConfig) -> tuple[Detector, lis
     thresholds, whose = resolve_thresholds(model, cfg.thresholds)
     notes = [*selection.notes, f"thresholds on={thresholds.on} off={thresholds.off} min_hold_s={thresholds.min_hold_s} ({whose})"]
     return Detector(model, selection.predictor, thresholds), notes
-
-
-class OscOut:
-    """Plain OSC messages over UDP. Each message is built once with python-osc;
-    a send patches its 4 argument bytes and sends (no allocation)."""
-
-    def __init__(self, host: str, port: int, prefix: str = "/contactguard") -> None:
-        from pythonosc.osc_message_builder import OscMessageBuilder
-
-        try:
-            family = socket.AF_INET6 if ipaddress.ip_address(host).version == 6 else socket.AF_INET
-        except ValueError:
-            raise ConfigError(f"runner.osc.host: {host!r} is not an IP address; use one, e.g. 127.0.0.1") from None
-        self.sock = socket.socket(family, socket.SOCK_DGRAM)
-        self.destination = (host, port)
-        self.send_errors = 0
-        self.sent = 0
-
-        def template(name: str, tag: str, value: float | int) -> bytearray:
-            b = OscMessageBuilder(f"{prefix}/{name}")
-            b.add_arg(value, tag)
-            return bytearray(b.build().dgram)
-
-        self._prob = template("probability", "f", 0.0)
-        self._state = template("state", "i", 0)
-        self._sensor = template("sensor", "i", 0)
-        self._heartbeat = template("heartbeat", "i", 0)
-        self._pack_f = struct.Struct(">f").pack_into
-        self._pack_i = struct.Struct(">i").pack_into
-
-    def _send(self, msg: bytearray) -> None:
-        try:
-            self.sock.sendto(msg, self.destination)
-            self.sent += 1
-        except OSError:  # nobody listening yet, buffer full: the next message tries again
-            self.send_errors += 1
-
-    def probability(self, p: float) -> None:
-        if not p >= 0.0:  # negative or NaN
-            p = 0.0
-        elif p > 1.0:
-            p = 1.0
-        msg = self._prob
-        self._pack_f(msg, len(msg) - 4, p)
-        self._send(msg)
-
-    def state(self, on: int) -> None:
-        self._pack_i(self._state, len(self._state) - 4, on)
-        self._send(self._state)
-
-    def sensor(self, ok: int) -> None:
-        self._pack_i(self._sensor, len(self._sensor) - 4, ok)
-        self._send(self._sensor)
-
-    def heartbeat(self, n: int) -> None:
-        self._pack_i(self._heartbeat, len(self._heartbeat) - 4, n & 0x7FFFFFFF)
-        self._send(self._heartbeat)
-
-    def close(self) -> None:
-        self.sock.close()
 
 
 @dataclass
@@ -168,7 +130,8 @@ class Runner:
     """Drives ``source`` -> ``detector`` -> ``out`` until stopped.
 
     ``trace``: keep (t_ns, probability, state) of every sample (replay tests,
-    benchmarks). ``timing``: keep the predictor's time per sample in ns.
+    benchmarks). ``timing``: keep the time of :meth:`Detector.step` per sample
+    in ns (features, temporal window, model, hysteresis).
     ``on_update(p, state, sensor_ok)``: called per sample and on sensor loss
     (live audio).
     """
@@ -195,7 +158,7 @@ class Runner:
         self.trace_p: list[float] = []
         self.trace_state: list[int] = []
         self.timing = timing
-        self.model_ns: list[int] = []
+        self.step_ns: list[int] = []
         self.on_update = on_update
         self.sensor_ok = False
         self.stop_event = threading.Event()
@@ -210,9 +173,10 @@ class Runner:
         det, src, out = self.detector, self.source, self.out
         clock = time.monotonic_ns
         perf = time.perf_counter_ns
-        transform, x, predict, hyst_step = det._transform, det._x, det._predict, det._hyst.step
+        step = det.step
+        send_p, send_state, send_sensor, send_hb = (out.sender(m) for m in ("probability", "state", "sensor", "heartbeat"))
         trace, timing, on_update = self.trace, self.timing, self.on_update
-        tt, tp, ts, model_ns = self.trace_t, self.trace_p, self.trace_state, self.model_ns
+        tt, tp, ts, step_ns = self.trace_t, self.trace_p, self.trace_state, self.step_ns
         timeout_ns, hb_ns, status_ns = self.timeout_ns, self.heartbeat_ns, self.status_ns
         stats = self.stats
         start = clock()
@@ -223,13 +187,13 @@ class Runner:
         last_rx = start
         sensor_ok = False
         state = int(det.state)
-        out.sensor(0)
+        send_sensor(0)
         self.ready.set()
         n = 0
         while True:
             now = clock()
             if now >= next_hb:
-                out.heartbeat(hb)
+                send_hb(hb)
                 hb += 1
                 next_hb += hb_ns
                 if next_hb <= now:
@@ -241,15 +205,15 @@ class Runner:
                     stats.ended = "duration"
                     break
             if now >= next_status:
-                out.state(state)
-                out.sensor(int(sensor_ok))
+                send_state(state)
+                send_sensor(int(sensor_ok))
                 next_status = now + status_ns
             deadline = next_hb if next_hb < next_status else next_status
             if sensor_ok:
                 lost_at = last_rx + timeout_ns
                 if now >= lost_at:
                     sensor_ok = self.sensor_ok = False
-                    out.sensor(0)
+                    send_sensor(0)
                     stats.sensor_lost_events += 1
                     if on_update is not None:
                         on_update(0.0, bool(state), False)
@@ -260,19 +224,18 @@ class Runner:
                 last_rx = clock()
                 if not sensor_ok:
                     sensor_ok = self.sensor_ok = True
-                    out.sensor(1)
-                x[:] = transform(src.values)[0]
+                    send_sensor(1)
                 if timing:
                     t0 = perf()
-                    p = predict()
-                    model_ns.append(perf() - t0)
+                    p = step(src.values, src.t_ns)
+                    step_ns.append(perf() - t0)
                 else:
-                    p = predict()
-                s = int(hyst_step(p, src.t_ns))
-                out.probability(p)
+                    p = step(src.values, src.t_ns)
+                s = int(det.state)
+                send_p(p)
                 if s != state:
                     state = s
-                    out.state(s)
+                    send_state(s)
                     stats.state_changes += 1
                 if trace:
                     tt.append(src.t_ns)
@@ -289,7 +252,7 @@ class Runner:
                 # nothing more will come: say so, so that the silence after is not "safe"
                 if sensor_ok:
                     sensor_ok = self.sensor_ok = False
-                    out.sensor(0)
+                    send_sensor(0)
                     if on_update is not None:
                         on_update(0.0, bool(state), False)
                 break
