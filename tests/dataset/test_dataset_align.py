@@ -140,3 +140,40 @@ def test_align_stage_writes_the_dataset_and_report(in_tmp_project: Path, data) -
     assert len(offline) == report["offline_samples"] and len(unseen) == report["unseen_samples"]
     assert meta["feature_columns"] == report["feature_columns"]
     assert report["offset_abs_error_ns"]["max"] < FRAME_NS
+
+
+def test_temporal_features_of_align_equal_a_sample_by_sample_stream(data, params) -> None:  # type: ignore[no-untyped-def]
+    # given the default features plus the temporal ones, and a lost peak
+    from contactguard.dataset.config import TemporalSpec
+    from contactguard.dataset.features import make_transform, sample_feature_names, temporal_base
+    from contactguard.dataset.temporal import TemporalWindow
+
+    s, labels = data
+    fbg = s.fbg.copy()
+    channels = [f"f{f}_n{n}" for f in range(3) for n in range(3)]
+    lost = fbg.index[fbg["session_id"] == "off0"][[40, 41, 500]]
+    fbg.loc[lost, channels[4]] = np.nan
+    spec = params.align.features.model_copy(update={"temporal": TemporalSpec(lags_ms=(20, 50, 100))})
+    cfg = params.align.model_copy(update={"features": spec})
+    offline, _, meta, _ = build_dataset(s.sessions, fbg, labels, s.ground_truth, cfg, progress=False)
+    names = meta["feature_columns"]
+    assert meta["features"]["temporal"]["lags_ms"] == [20.0, 50.0, 100.0]
+    # when every sample of the session is streamed one at a time, as the runner does
+    fitted = spec.model_copy(update={"reference_wavelength_nm": tuple(meta["features"]["reference_wavelength_nm"])})
+    n_sample = len(sample_feature_names(fitted, channels))
+    transform, base = make_transform(fitted, channels), temporal_base(fitted, channels)
+    session = fbg[fbg["session_id"] == "off0"].sort_values("t_ns")
+    row = np.zeros(len(names))
+    window = TemporalWindow(base.stop - base.start, fitted.temporal.lags_ns, fitted.temporal.max_gap_ns, row[n_sample:])
+    streamed = []
+    for t, w in zip(session["t_ns"].tolist(), session[channels].to_numpy(), strict=True):
+        row[:n_sample] = transform(w)[0]
+        window.update(t, row[base])
+        streamed.append(row.copy())
+    online = pd.DataFrame(streamed, columns=names).assign(t_ns=session["t_ns"].to_numpy())
+    # then align's rows (labelled samples only; their references may be unlabelled) hold the same numbers
+    batch = offline[offline["session_id"] == "off0"]
+    at = online.set_index("t_ns").loc[batch["t_ns"], names].to_numpy()
+    got = batch[names].to_numpy()
+    assert np.array_equal(np.isnan(at), np.isnan(got)) and np.isnan(got).any()
+    assert np.nanmax(np.abs(at - got)) <= 1e-9
