@@ -211,6 +211,10 @@ align:
     shape_eps_ppm: 300.0
     fibre_angles_deg: []
     reference_wavelength_nm: null
+    temporal:
+      lags_ms: []
+      of: shape
+      max_gap_ms: null
   reference_window_s: 0.5
 cv:
   k: 4

@@ -3,11 +3,15 @@ and a loopback stream at 1 kHz from a sender process through the runner to an
 OSC receiver process, with 1 % malformed packets mixed in.
 
 Writes reports/bench/runner.json. Usage:
-    python benchmarks/bench_runner.py [--duration 60] [--rate 1000] [--malformed 0.01]
+    python benchmarks/bench_runner.py [--duration 60] [--rate 1000] [--malformed 0.01] [--features raw|temporal]
 
 The model is the paper's configuration (sklearn GradientBoostingClassifier,
 500 trees, depth 3, learning rate 0.6, log2 features) trained on synthetic
-9-channel sessions, so the figures do not depend on a pipeline run.
+9-channel sessions, so the figures do not depend on a pipeline run. Its
+features: ``raw``, the paper's 9 wavelengths; ``temporal``, the default shape
+profile plus its changes over 20/50/100 ms (``dataset.temporal``, 28
+features). ``step_us`` is the time of ``Detector.step`` per row inside the
+loop: features (the temporal window included), model and hysteresis.
 Latency is from the sender's send (the packet's t_ns, CLOCK_MONOTONIC) to the
 receiver's arrival of the matching /probability message (the same clock).
 """
@@ -29,22 +33,31 @@ from contactguard import paths
 from contactguard.io import write_json_atomically
 
 
-def _train(tmp: Path) -> tuple[Any, bytes, np.ndarray, np.ndarray, list[str]]:
+FEATURES: dict[str, dict[str, Any]] = {
+    "raw": {"raw": True},
+    "temporal": {"raw": False, "shape": True, "temporal": {"lags_ms": [20, 50, 100]}},
+}
+
+
+def _train(spec: dict[str, Any]) -> tuple[Any, bytes, np.ndarray, np.ndarray, list[str], np.ndarray]:
+    """The model, its ONNX, its feature rows and labels, the channels, and the raw wavelengths to stream."""
     from skl2onnx import to_onnx
     from sklearn.ensemble import GradientBoostingClassifier
 
+    from contactguard.dataset.features import compute_stream
     from contactguard.recordings.synthetic import synthetic_session
 
     sessions = [synthetic_session(f"b{k}", duration_s=20.0, camera_rate_hz=None, seed=k) for k in range(3)]
     channels = sessions[0].meta.channel_names
-    x = np.concatenate([s.fbg[channels].to_numpy() for s in sessions]).astype(np.float32)
+    w = np.concatenate([s.fbg[channels].to_numpy() for s in sessions])
+    x = np.concatenate([compute_stream(s.fbg["t_ns"].to_numpy(), s.fbg[channels].to_numpy(), spec, channels) for s in sessions]).astype(np.float32)
     # the synthetic contact is nearly separable; noise in the labels makes the trees full-sized
     y = np.concatenate([s.ground_truth["contact"].to_numpy() for s in sessions])
     rng = np.random.default_rng(0)
     y = np.where(rng.random(len(y)) < 0.1, 1 - y, y)
     clf = GradientBoostingClassifier(n_estimators=500, max_depth=3, learning_rate=0.6, max_features="log2", random_state=0).fit(x, y)
     onx = to_onnx(clf, x[:1], options={id(clf): {"zipmap": False}}, target_opset={"": 17, "ai.onnx.ml": 3})
-    return clf, onx.SerializeToString(), x, y, channels
+    return clf, onx.SerializeToString(), x, y, channels, w
 
 
 def _per_row(fn: Any, rows: np.ndarray, setter: Any, n: int) -> dict[str, float]:
@@ -169,7 +182,10 @@ def _receiver(port_q: Any, capacity: int, prefix: str, done: Any, result: Any) -
     result.put({"probabilities_received": k, "other_messages": other, "arrivals": str(path)})
 
 
-def stream(onnx_bytes: bytes, channels: list[str], values: np.ndarray, rate_hz: float, duration_s: float, malformed: float) -> dict[str, Any]:
+def stream(
+    onnx_bytes: bytes, channels: list[str], spec: dict[str, Any], values: np.ndarray, rate_hz: float, duration_s: float, malformed: float
+) -> dict[str, Any]:
+    from contactguard.dataset.features import feature_names
     from contactguard.online.config import RunnerConfig
     from contactguard.online.model import OnlineModel
     from contactguard.online.osc import OscOut
@@ -178,7 +194,7 @@ def stream(onnx_bytes: bytes, channels: list[str], values: np.ndarray, rate_hz: 
 
     ctx = mp.get_context("spawn")
     cfg = RunnerConfig(model_uri="bench")
-    model = OnlineModel("bench", onnx_bytes, channels, channels, {"raw": True}, None, "sklearn_gbm")
+    model = OnlineModel("bench", onnx_bytes, channels, feature_names(spec, channels), spec, None, "sklearn_gbm")
     detector, notes = build_detector(model, cfg)
     port_q, results, done, ready = ctx.Queue(), ctx.Queue(), ctx.Event(), ctx.Event()
     n = int(rate_hz * duration_s)
@@ -214,7 +230,7 @@ def stream(onnx_bytes: bytes, channels: list[str], values: np.ndarray, rate_hz: 
     t_sent, _, _ = runner.trace_arrays()
     m = min(len(arrivals), len(t_sent))
     lat_ms = (arrivals[:m] - t_sent[:m]) / 1e6
-    model_us = np.asarray(runner.model_ns) / 1e3
+    step_us = np.asarray(runner.step_ns) / 1e3
     lost = snd_res["sent"] - stats.received
     return {
         "rate_hz": rate_hz,
@@ -235,7 +251,7 @@ def stream(onnx_bytes: bytes, channels: list[str], values: np.ndarray, rate_hz: 
             # arrivals are matched to samples by order; exact only when nothing was lost
             "matched_by_order": lost == 0 and rec_res["probabilities_received"] == stats.received,
         },
-        "model_us": {"p50": round(float(np.percentile(model_us, 50)), 2), "p99": round(float(np.percentile(model_us, 99)), 2), "max": round(float(model_us.max()), 2)},
+        "step_us": {"p50": round(float(np.percentile(step_us, 50)), 2), "p99": round(float(np.percentile(step_us, 99)), 2), "max": round(float(step_us.max()), 2)},
         "predictor": detector.predictor.name,
         "notes": notes,
         "sender_send_s": snd_res["send_s"],
@@ -249,6 +265,7 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--rate", type=float, default=1000.0)
     ap.add_argument("--malformed", type=float, default=0.01)
+    ap.add_argument("--features", choices=sorted(FEATURES), default="temporal")
     ap.add_argument("--out", type=Path, default=paths.BENCH / "runner.json")
     args = ap.parse_args(argv)
     import tempfile
@@ -256,20 +273,21 @@ def main(argv: list[str]) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         os.environ.setdefault("CONTACTGUARD_CACHE_DIR", str(Path(tmp) / "cache"))
         t0 = time.perf_counter()
-        clf, onnx_bytes, x, y, channels = _train(Path(tmp))
+        spec = FEATURES[args.features]
+        clf, onnx_bytes, x, y, channels, w = _train(spec)
         train_s = time.perf_counter() - t0
         cands = candidates(clf, onnx_bytes, x, y)
         for name, r in cands.items():
             print(f"{name:48s} {r}", flush=True)
-        result = stream(onnx_bytes, channels, x.astype(np.float64), args.rate, args.duration, args.malformed)
+        result = stream(onnx_bytes, channels, spec, w, args.rate, args.duration, args.malformed)
     report = {
         "machine": {"cpus": os.cpu_count(), "platform": sys.platform},
-        "model": {"kind": "sklearn GradientBoostingClassifier", "n_estimators": 500, "max_depth": 3, "features": 9, "train_s": round(train_s, 2)},
+        "model": {"kind": "sklearn GradientBoostingClassifier", "n_estimators": 500, "max_depth": 3, "features": x.shape[1], "feature_spec": spec, "train_s": round(train_s, 2)},
         "model_candidates_us": cands,
         **result,
     }
     write_json_atomically(report, args.out)
-    print({k: report[k] for k in ("sent", "received", "lost", "malformed_dropped", "latency_ms", "model_us", "predictor", "loadavg_before", "loadavg_after")})
+    print({k: report[k] for k in ("sent", "received", "lost", "malformed_dropped", "latency_ms", "step_us", "predictor", "loadavg_before", "loadavg_after")})
     print(f"wrote {args.out}")
     return 0
 

@@ -24,4 +24,8 @@ features:                 # per-sample features (dataset.features); see docs/lab
   shape_eps_ppm: 300.0    # keeps the profile finite near straight
   fibre_angles_deg: []    # empty: evenly spaced
   reference_wavelength_nm: null  # per channel, nm; null: fitted from the offline sessions' start
+  temporal:               # causal changes over the last lags (dataset.temporal); see docs/labels.md
+    lags_ms: []           # e.g. [20, 50, 100]: x(t) - x(latest sample at or before t - lag); empty: off
+    of: shape             # the base features: shape (needs shape: true) or bending (needs bending: true)
+    max_gap_ms: null      # a longer gap restarts the window; null: twice the largest lag
 reference_window_s: 0.5   # that start: the CM straight and free (the rig moves from ~0.8 s)
