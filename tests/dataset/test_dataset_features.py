@@ -242,3 +242,21 @@ def test_a_collision_in_the_reference_window_is_refused_naming_the_session(free_
     u0 = uns_hit[uns_hit["session_id"] == "uns0"]["t_ns"].min()
     uns_hit.loc[(uns_hit["session_id"] == "uns0") & (uns_hit["t_ns"] < u0 + 3e8), "collision"] = 1
     build_dataset(s.sessions, s.fbg, uns_hit, None, cfg, progress=False)
+
+
+@pytest.mark.parametrize("spec", [FeatureSpec(), ALL, EVERYTHING, SHAPE], ids=["raw", "raw+differential+bending", "everything", "shape"])
+def test_the_runners_row_transform_equals_the_batch_transform(spec: FeatureSpec) -> None:
+    from contactguard.dataset.features import make_row_transform
+
+    rng = np.random.default_rng(1)
+    rows = np.stack([_wavelengths(rng.uniform(-30, 30, 3), rng.uniform(0, 6), temp_k=rng.uniform(-5, 5)) for _ in range(50)])
+    rows[[3, 17], [1, 5]] = np.nan  # lost peaks take the general path
+    batch = make_transform(spec, CHANNELS)(rows)
+    out = np.zeros(batch.shape[1])
+    row = make_row_transform(spec, CHANNELS, out)
+    single = []
+    for r in rows:
+        row(r)
+        single.append(out.copy())
+    assert np.array_equal(np.isnan(batch), np.isnan(single))
+    assert np.allclose(batch, single, rtol=1e-13, atol=1e-10, equal_nan=True)

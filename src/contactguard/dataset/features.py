@@ -199,6 +199,68 @@ def make_transform(spec: FeatureSpec | Mapping[str, Any], channel_names: Sequenc
     return transform
 
 
+RowTransform = Callable[[np.ndarray], None]
+
+
+def make_row_transform(spec: FeatureSpec | Mapping[str, Any], channel_names: Sequence[str], out: np.ndarray) -> RowTransform:
+    """``f(wavelength_nm)``: one sample's (C,) wavelengths into ``out`` ((F,)
+    float64, the per-sample features of :func:`make_transform`), without
+    allocating: the online detector's hot path.
+
+    The same maps as :func:`make_transform`, computed with preallocated
+    buffers; equal to it within float64 rounding of a sum's order (a few
+    1e-16 relative). A row with a lost peak (NaN) goes through
+    :func:`make_transform` itself.
+    """
+    s = as_spec(spec)
+    names = list(channel_names)
+    general = make_transform(s, names)  # validates the spec and the layout
+    c = len(names)
+    n_out = len(sample_feature_names(s, names))
+    if out.shape != (n_out,) or out.dtype != np.float64:
+        raise DatasetError(f"row transform: out must be float64 of shape ({n_out},), got {out.dtype} {out.shape}")
+    m, linear_names, bend_at = _log_maps(s, names)
+    if m is None:
+
+        def raw_only(wavelength_nm: np.ndarray) -> None:
+            out[:] = wavelength_nm
+
+        return raw_only
+    inv_ref = np.full(c, _INV_REF_NM) if s.reference_wavelength_nm is None else 1.0 / np.asarray(s.reference_wavelength_nm, dtype=np.float64)
+    m1 = np.ascontiguousarray(np.concatenate([m, np.ones((c, 1))], axis=1))
+    lw = np.zeros(c)
+    lin = np.zeros(m1.shape[1])
+    n_raw = c if s.raw else 0
+    n_linear = len(linear_names)
+    lin_public = lin[:n_linear]
+    bend = lin[bend_at] if s.shape else None
+    out_raw, out_linear, out_shape = out[:n_raw], out[n_raw : n_raw + n_linear], out[n_raw + n_linear : n_out - 1]
+    eps2 = float(s.shape_eps_ppm) ** 2
+    sqrt, isfinite = math.sqrt, math.isfinite
+    multiply, log, dot, divide = np.multiply, np.log, np.dot, np.divide
+
+    def row(wavelength_nm: np.ndarray) -> None:
+        if wavelength_nm.shape != (c,):
+            raise DatasetError(f"row transform expects {c} channels {names}, got shape {np.shape(wavelength_nm)}")
+        multiply(wavelength_nm, inv_ref, out=lw)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            log(lw, out=lw)
+        dot(lw, m1, out=lin)
+        if not isfinite(lin[-1]):
+            out[:] = general(wavelength_nm)[0]
+            return
+        if n_raw:
+            out_raw[:] = wavelength_nm
+        if n_linear:
+            out_linear[:] = lin_public
+        if bend is not None:
+            norm = sqrt(float(dot(bend, bend)) + eps2)
+            divide(bend, norm, out=out_shape)
+            out[n_out - 1] = norm
+
+    return row
+
+
 def compute(wavelength_nm: np.ndarray, spec: FeatureSpec | Mapping[str, Any], channel_names: Sequence[str]) -> np.ndarray:
     """Per-sample features of many samples at once: ``make_transform(spec, channel_names)(wavelength_nm)``."""
     return make_transform(spec, channel_names)(wavelength_nm)

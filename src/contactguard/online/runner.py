@@ -28,27 +28,27 @@ from contactguard.online.predictor import Predictor, select_predictor
 class Detector:
     """Raw wavelengths of one sample -> features -> collision probability and state.
 
-    Per-sample features come from ``dataset.features.make_transform`` with the
-    model's spec; the temporal ones (``temporal.lags_ms``) from a
+    Per-sample features come from ``dataset.features.make_row_transform`` (the
+    maps of ``make_transform``, without allocating) with the model's spec; the temporal ones (``temporal.lags_ms``) from a
     :class:`~contactguard.dataset.temporal.TemporalWindow` kept here, which
     equals ``align``'s batch features on the same samples. :meth:`reset`
     forgets the window and the hysteresis.
     """
 
     def __init__(self, model: OnlineModel, predictor: Predictor, thresholds: Thresholds) -> None:
-        from contactguard.dataset.features import as_spec, feature_names, make_transform, sample_feature_names, temporal_base
+        from contactguard.dataset.features import as_spec, feature_names, make_row_transform, sample_feature_names, temporal_base
         from contactguard.dataset.temporal import TemporalWindow
 
         spec = as_spec(model.features)
         self.model = model
         self.predictor = predictor
         self.thresholds = thresholds
-        self._transform = make_transform(spec, model.channel_names)
         n_all = len(feature_names(spec, model.channel_names))
         self._n_sample = len(sample_feature_names(spec, model.channel_names))
         # float64 here (the predictor's input may be float32): the row align computes
         self._row = np.zeros(n_all)
         self._sample = self._row[: self._n_sample]
+        self._transform = make_row_transform(spec, model.channel_names, self._sample)
         self._x = predictor.x
         self._predict = predictor.predict
         self._hyst = Hysteresis(thresholds)
@@ -64,7 +64,7 @@ class Detector:
     def step(self, values: np.ndarray, t_ns: int) -> float:
         """Probability for the sample ``values`` (shape (C,), nm) at device time
         ``t_ns``; updates :attr:`state` and :attr:`features`."""
-        self._sample[:] = self._transform(values)[0]
+        self._transform(values)
         if self._window is not None:
             self._window.update(t_ns, self._base)
         self._x[:] = self._row
