@@ -272,3 +272,20 @@ def test_live_playback_without_an_audio_stack_says_what_to_do() -> None:
         pytest.skip("sounddevice is installed; whether a device exists depends on the machine")
     with pytest.raises(ContactguardError, match="sounddevice"):
         LivePlayer(SoundConfig()).open()
+
+
+def test_every_declared_osc_message_goes_out_under_its_address_and_type(receiver: Receiver) -> None:
+    from contactguard.errors import ConfigError
+    from contactguard.online.osc import MESSAGES
+
+    out = OscOut("127.0.0.1", receiver.port)
+    for m in MESSAGES:
+        out.sender(m.name)(1)
+    with pytest.raises(ConfigError, match="not declared"):
+        out.sender("volume")
+    out.close()
+    assert _wait_for(lambda: len(receiver.messages) == len(MESSAGES))
+    got = {a: v for _, a, v in receiver.messages}
+    assert set(got) == {f"{PREFIX}/{m.name}" for m in MESSAGES}
+    for m in MESSAGES:
+        assert isinstance(got[f"{PREFIX}/{m.name}"], float if m.tag == "f" else int), m.name

@@ -28,8 +28,9 @@ from contactguard.online.predictor import Predictor, select_predictor
 class Detector:
     """Raw wavelengths of one sample -> features -> collision probability and state.
 
-    Per-sample features come from ``dataset.features.make_row_transform`` (the
-    maps of ``make_transform``, without allocating) with the model's spec; the temporal ones (``temporal.lags_ms``) from a
+    Per-sample features come from ``dataset.features.make_row_transform``
+    (the maps of ``make_transform``, without allocating) with the model's
+    spec; the temporal ones (``temporal.lags_ms``) from a
     :class:`~contactguard.dataset.temporal.TemporalWindow` kept here, which
     equals ``align``'s batch features on the same samples. :meth:`reset`
     forgets the window and the hysteresis.
