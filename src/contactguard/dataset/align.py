@@ -7,7 +7,9 @@ Features other than raw use a per-channel reference wavelength: given in
 config, or fitted here from the offline sessions' first seconds (never the
 unseen ones), and stored with the spec in dataset.json.
 The simulator's ground truth rides along as ``gt_contact`` (never a feature)
-and its camera clock only measures the estimate.
+and its camera clock only measures the estimate. With
+``align.features.actuation`` on, the motor state joins each sample
+(``dataset.actuation``), after the FBG features.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from contactguard.dataset.actuation import actuation_names, merge_actuation, motor_names_of
 from contactguard.dataset.config import AlignConfig, FeatureSpec
 from contactguard.dataset.features import feature_names, make_transform
 from contactguard.dataset.offset import ClockEstimate, estimate_clock, fbg_bending_signal, image_signal
@@ -157,6 +160,24 @@ def add_features(result: SessionAlignment, spec: FeatureSpec, channel_names: lis
     return SessionAlignment(table, result.report, result.wavelength_nm)
 
 
+def add_actuation(result: SessionAlignment, motors: pd.DataFrame | None, spec: FeatureSpec, motor_names: list[str], session_id: str) -> SessionAlignment:
+    """The session's samples that have a motor state within ``spec.actuation_tolerance_s``,
+    with its actuation columns after the id columns; the others are dropped and
+    counted in the report (``actuation_dropped_samples``)."""
+    block, has = merge_actuation(result.table["t_ns"].to_numpy(np.int64), motors, spec, motor_names, session_id)
+    table = result.table[has].reset_index(drop=True)
+    at = len(ID_COLUMNS)
+    table = pd.concat([table.iloc[:, :at], block, table.iloc[:, at:]], axis=1)
+    dropped = int((~has).sum())
+    report = dict(result.report)
+    report["actuation_dropped_samples"] = dropped
+    report["labelled_samples"] = report["labelled_samples"] - dropped
+    report["dropped_samples"] = report["dropped_samples"] + dropped
+    report["labelled_fraction"] = report["labelled_samples"] / report["fbg_samples"] if report["fbg_samples"] else 0.0
+    w = result.wavelength_nm[has] if result.wavelength_nm is not None else None
+    return SessionAlignment(table, report, w)
+
+
 def fit_reference(
     offline: dict[str, tuple[SessionAlignment, np.ndarray]], channel_names: list[str], window_s: float
 ) -> tuple[tuple[float, ...], dict[str, Any]]:
@@ -239,9 +260,13 @@ def build_dataset(
     ground_truth: pd.DataFrame | None,
     cfg: AlignConfig,
     *,
+    motors: pd.DataFrame | None = None,
     progress: bool | None = None,
 ) -> tuple[pd.DataFrame, pd.DataFrame, dict[str, Any], dict[str, Any]]:
-    """``(offline, unseen, dataset_json, report)`` from the ingest tables and the labels."""
+    """``(offline, unseen, dataset_json, report)`` from the ingest tables and the labels.
+
+    ``motors`` (motors.parquet) is read only with ``cfg.features.actuation`` on.
+    """
     import sys
 
     from rich.progress import track
@@ -254,6 +279,9 @@ def build_dataset(
     lab_by = dict(tuple(labels.groupby("session_id", sort=False)))
     gt_by = dict(tuple(ground_truth.groupby("session_id", sort=False))) if ground_truth is not None and len(ground_truth) else {}
     empty_labels = labels.iloc[0:0]
+    actuation = cfg.features.actuation
+    motor_names = motor_names_of(motors) if actuation and motors is not None else []
+    motors_by = dict(tuple(motors.groupby("session_id", sort=False))) if actuation and motors is not None and len(motors) else {}
     show = sys.stderr.isatty() if progress is None else progress
     results: dict[str, tuple[SessionAlignment, np.ndarray, str]] = {}
     per_session: dict[str, Any] = {}
@@ -266,10 +294,12 @@ def build_dataset(
             per_session[sid] = {"role": str(session["role"]), "fbg_samples": 0, "labelled_samples": 0, "dropped_samples": 0, "labelled_fraction": 0.0}
             continue
         result = align_session(session, s_fbg, lab_by.get(sid, empty_labels), gt_by.get(sid), channel_names, cfg, features=FeatureSpec())
+        if actuation:
+            result = add_actuation(result, motors_by.get(sid), cfg.features, motor_names, sid)
         results[sid] = (result, s_fbg["t_ns"].to_numpy(np.int64), str(session["role"]))
         per_session[sid] = result.report
     spec, reference = _fitted_spec(cfg, results, channel_names)
-    names = feature_names(spec, channel_names)
+    names = feature_names(spec, channel_names) + actuation_names(spec, motor_names)
     tables = [add_features(r, spec, channel_names).table for r, _, _ in results.values()]
     columns = [*ID_COLUMNS, *names, "label", "gt_contact"]
     data = pd.concat(tables, ignore_index=True) if tables else pd.DataFrame(columns=columns)
@@ -285,7 +315,15 @@ def build_dataset(
         "label": "label",
         "group": "placement_id",
     }
-    return offline, unseen, meta, {**_summary(per_session), "reference_wavelength": reference}
+    summary = {**_summary(per_session), "reference_wavelength": reference}
+    if actuation:
+        summary["actuation"] = {
+            "signals": list(spec.actuation_signals),
+            "motor_names": motor_names,
+            "tolerance_s": spec.actuation_tolerance_s,
+            "dropped_samples": sum(r.get("actuation_dropped_samples", 0) for r in per_session.values()),
+        }
+    return offline, unseen, meta, summary
 
 
 def _fitted_spec(

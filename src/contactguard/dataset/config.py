@@ -42,6 +42,28 @@ class FeatureSpec(Section):
     # ln(lambda / 1550 nm). align fits it from the offline sessions' first
     # align.reference_window_s seconds when a non-raw feature is asked for
     reference_wavelength_nm: tuple[float, ...] | None = None
+    # actuation inputs: the motor state (/cm/motors/state, data/interim/motors.parquet)
+    # that align merges onto each FBG sample, the latest at or before it within
+    # actuation_tolerance_s (a sample without one is dropped and counted). Off (the
+    # paper, and the default): FBG only. The online runner refuses a model with it
+    # on, since its packets carry FBG channels only (docs/labels.md, features)
+    actuation: bool = False
+    # which signals: "position" (position_<m>_m per motor), "tension" (tension_<m>_n
+    # per motor), "bend" (the commanded bend (u_1 - u_2) / (2 r), rad, of the first
+    # two motors, the first pulling toward +angle; r = actuation_lever_arm_mm),
+    # "tension_balance" (tension_diff_n = T_1 - T_2 and tension_sum_n = T_1 + T_2)
+    actuation_signals: tuple[Literal["position", "tension", "bend", "tension_balance"], ...] = ("position", "tension")
+    actuation_tolerance_s: float = Field(default=0.005, gt=0)
+    # the cables' lever arm about the CM's axis, for "bend" (the rig's sim.cables.lever_arm_mm)
+    actuation_lever_arm_mm: float = Field(default=2.5, gt=0)
+
+    @model_validator(mode="after")
+    def _actuation_signals(self) -> FeatureSpec:
+        if self.actuation and not self.actuation_signals:
+            raise ValueError("actuation_signals is empty while actuation is on: name position, tension, bend or tension_balance, or set actuation false")
+        if len(set(self.actuation_signals)) != len(self.actuation_signals):
+            raise ValueError(f"actuation_signals {list(self.actuation_signals)} names a signal twice")
+        return self
 
     @model_validator(mode="after")
     def _positive_reference(self) -> FeatureSpec:

@@ -48,10 +48,12 @@ def _with(cfg: Any, **changes: Any) -> Any:
 
 
 def _load(cfg: Any, tracking_uri: str | None) -> tuple[Any, Any, list[str]]:
+    from contactguard.online.inputs import require_stream_inputs
     from contactguard.online.model import load_model
     from contactguard.online.runner import build_detector
 
     model = load_model(cfg.model_uri, tracking_uri)
+    require_stream_inputs(model, f"runner.stream.kind={cfg.stream.kind}")
     detector, notes = build_detector(model, cfg)
     return model, detector, notes
 

@@ -10,6 +10,7 @@ import numpy as np
 from contactguard import paths
 from contactguard.errors import DatasetError
 from contactguard.io import atomic_path
+from contactguard.online.inputs import require_stream_inputs
 from contactguard.online.model import check_layout, load_model
 from contactguard.online.runner import build_detector, replay_trace
 from contactguard.online.sound import Trace, render_trace, write_wav
@@ -65,6 +66,7 @@ def run_demo(cfg: Any, tracking_uri: str | None, session_id: str | None) -> tupl
     row = pick_unseen(session_id)
     sid = str(row["session_id"])
     model = load_model(cfg.model_uri, tracking_uri)
+    require_stream_inputs(model, f"the replay of session {sid}")
     detector, _ = build_detector(model, cfg)
     session = read_recording(str(row["source_path"]), cfg.stream.channel_names)
     check_layout(model, session.meta.channel_names, f"session {sid}")

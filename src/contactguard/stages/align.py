@@ -1,6 +1,7 @@
 """``contactguard stage align``: FBG samples with their camera labels and features.
 
-Reads data/interim/{sessions,fbg,ground_truth}.parquet and
+Reads data/interim/{sessions,fbg,ground_truth}.parquet (and motors.parquet
+with align.features.actuation on) and
 data/labels/labels.parquet; writes data/processed/{offline,unseen}.parquet,
 data/processed/dataset.json and reports/align.json. dataset.json's
 "features" is the spec as fitted (with the reference wavelength align
@@ -42,8 +43,9 @@ def run(params: Any, *, progress: bool | None = None, log_mlflow: bool = True) -
     fbg = _read(paths.FBG, "ingest")
     labels = _read(paths.LABELS, "label")
     gt = _read(paths.GROUND_TRUTH, "ingest", ["session_id", "t_ns", "contact"], required=False)
+    motors = _read(paths.MOTORS, "ingest", required=False) if cfg.features.actuation else None
     assert sessions is not None and fbg is not None and labels is not None
-    offline, unseen, meta, report = build_dataset(sessions, fbg, labels, gt, cfg, progress=progress)
+    offline, unseen, meta, report = build_dataset(sessions, fbg, labels, gt, cfg, motors=motors, progress=progress)
 
     # the folder is one DVC output: write it whole, then swap it in
     with atomic_path(paths.PROCESSED) as tmp:

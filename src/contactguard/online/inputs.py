@@ -1,0 +1,25 @@
+"""What a model needs from the stream beyond the FBG channels, checked at load time.
+
+The sensor packets (UDP, OSC, LSL) and the replay source carry FBG channels
+only, so a model trained with actuation inputs (``align.features.actuation``)
+cannot be fed: it is refused before the runner starts, not at the first packet.
+"""
+
+from __future__ import annotations
+
+from contactguard.dataset.features import as_spec
+from contactguard.errors import ModelError
+from contactguard.online.model import OnlineModel
+
+
+def require_stream_inputs(model: OnlineModel, stream: str) -> None:
+    """Refuse ``model`` when its feature spec needs inputs ``stream`` does not carry.
+
+    ``stream`` names the source in the message, e.g. ``"runner.stream.kind=udp"``.
+    """
+    spec = as_spec(model.features)
+    if spec.actuation:
+        raise ModelError(
+            f"model {model.uri} needs actuation inputs ({', '.join(spec.actuation_signals)}) but {stream} carries FBG channels only; "
+            "use a model trained with align.features.actuation=false"
+        )

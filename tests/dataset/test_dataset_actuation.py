@@ -1,0 +1,107 @@
+"""Actuation inputs (align.features.actuation): with the switch on, every
+sample carries the latest motor state at or before it; samples without one
+close enough are dropped and counted; a recording without motors is refused."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from contactguard.config import load_params
+from contactguard.dataset.align import build_dataset
+from contactguard.dataset.config import AlignConfig, FeatureSpec
+from contactguard.errors import DatasetError
+from contactguard.vision import synthetic as sy
+from contactguard.vision.labels import label_frames
+
+ROOT = Path(__file__).resolve().parents[2]
+SCENE = sy.Scene(obstacles=(sy.Oval(228, 128, 22, 15, 30),))
+MOTOR_PERIOD_NS = 7_000_000  # not the FBG's 10 ms, so the backward merge has to choose
+
+
+@pytest.fixture(scope="module")
+def params():  # type: ignore[no-untyped-def]
+    return load_params(ROOT / "params.yaml")
+
+
+@pytest.fixture(scope="module")
+def data(params):  # type: ignore[no-untyped-def]
+    s = sy.make_session("off0", SCENE, duration_s=8.0, seed=3)
+    labels = label_frames(s.frames, params.vision, progress=False)
+    t0 = int(s.fbg["t_ns"].min())
+    t_motor = t0 - 2_000_000 + MOTOR_PERIOD_NS * np.arange(8.0e9 // MOTOR_PERIOD_NS + 2, dtype=np.int64)
+    k = np.arange(t_motor.size, dtype=np.float64)
+    # each state identifies itself: its index in the positions, a known law in the tensions
+    motors = pd.DataFrame(
+        {
+            "session_id": "off0", "t_ns": t_motor,
+            "position_left_m": 1e-3 * k, "position_right_m": -1e-3 * k,
+            "tension_left_n": 5.0 + 0.01 * k, "tension_right_n": 5.0 - 0.002 * k,
+        }
+    )
+    return s, labels, motors
+
+
+def _cfg(params, **features):  # type: ignore[no-untyped-def]
+    spec = {**params.align.features.model_dump(), "actuation": True, **features}
+    return AlignConfig.model_validate({**params.align.model_dump(), "features": spec})
+
+
+def test_each_sample_gets_the_latest_motor_state_at_or_before_it(data, params) -> None:  # type: ignore[no-untyped-def]
+    s, labels, motors = data
+    cfg = _cfg(params, actuation_signals=["position", "tension", "bend", "tension_balance"], actuation_tolerance_s=0.005)
+    offline, _, meta, report = build_dataset(s.sessions, s.fbg, labels, s.ground_truth, cfg, motors=motors, progress=False)
+    actuation = ["position_left_m", "position_right_m", "tension_left_n", "tension_right_n", "bend_cmd_rad", "tension_diff_n", "tension_sum_n"]
+    assert meta["feature_columns"][-7:] == actuation and meta["features"]["actuation"] is True
+    assert list(offline.columns[-9:]) == [*actuation, "label", "gt_contact"]
+    t = offline["t_ns"].to_numpy()
+    t_motor = motors["t_ns"].to_numpy()
+    latest = np.searchsorted(t_motor, t, side="right") - 1
+    assert (t - t_motor[latest] <= 5_000_000).all()
+    np.testing.assert_allclose(offline["position_left_m"], 1e-3 * latest)
+    np.testing.assert_allclose(offline["tension_right_n"], 5.0 - 0.002 * latest)
+    # (u_l - u_r) / (2 r), r = 2.5 mm
+    np.testing.assert_allclose(offline["bend_cmd_rad"], 2e-3 * latest / 5e-3)
+    np.testing.assert_allclose(offline["tension_diff_n"], 0.012 * latest)
+    np.testing.assert_allclose(offline["tension_sum_n"], 10.0 + 0.008 * latest)
+
+
+def test_samples_without_a_motor_state_in_tolerance_are_dropped_and_counted(data, params) -> None:  # type: ignore[no-untyped-def]
+    s, labels, motors = data
+    fbg_only, *_, plain = build_dataset(s.sessions, s.fbg, labels, s.ground_truth, params.align, progress=False)
+    cfg = _cfg(params, actuation_tolerance_s=0.004)
+    offline, _, _, report = build_dataset(s.sessions, s.fbg, labels, s.ground_truth, cfg, motors=motors, progress=False)
+    # a state every 7 ms, a sample every 10 ms: the last state is 0..6 ms back,
+    # each lag in whole ms equally often, so 2 in 7 samples are more than 4 ms away
+    t = fbg_only["t_ns"].to_numpy()
+    t_motor = motors["t_ns"].to_numpy()
+    expected = int(((t - t_motor[np.searchsorted(t_motor, t, side="right") - 1]) > 4_000_000).sum())
+    assert 0.25 * len(t) < expected < 0.32 * len(t)
+    r = report["per_session"]["off0"]
+    assert r["actuation_dropped_samples"] == expected == report["actuation"]["dropped_samples"]
+    assert len(offline) == len(fbg_only) - expected == r["labelled_samples"]
+    assert r["dropped_samples"] == plain["per_session"]["off0"]["dropped_samples"] + expected
+
+
+def test_a_recording_without_motors_is_refused_in_one_line_when_on(data, params) -> None:  # type: ignore[no-untyped-def]
+    s, labels, motors = data
+    for absent in (None, motors.iloc[0:0]):
+        with pytest.raises(DatasetError) as err:
+            build_dataset(s.sessions, s.fbg, labels, s.ground_truth, _cfg(params), motors=absent, progress=False)
+        msg = str(err.value)
+        assert "\n" not in msg and "session off0 has no motor state" in msg and "align.features.actuation=false" in msg
+
+
+def test_off_by_default_the_dataset_is_fbg_only(data, params) -> None:  # type: ignore[no-untyped-def]
+    s, labels, motors = data
+    assert FeatureSpec().actuation is False
+    offline, _, meta, report = build_dataset(s.sessions, s.fbg, labels, s.ground_truth, params.align, motors=motors, progress=False)
+    assert not {"position_left_m", "tension_left_n"} & set(offline.columns) and "actuation" not in report
+
+
+def test_an_empty_signal_list_is_refused_when_on() -> None:
+    with pytest.raises(ValueError, match="actuation_signals is empty"):
+        FeatureSpec(actuation=True, actuation_signals=())
