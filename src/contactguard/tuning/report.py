@@ -1,6 +1,8 @@
 """Tune reports: ``reports/tune/<library>.json`` and markdown tables in the
 layout of the paper's Table 1 (one column per configuration; k-fold and
-grouped scores side by side), and the table of all libraries."""
+grouped scores side by side), and the table of all libraries. When the grid
+holds the paper's Table 1 cells (experiment=paper), each library's report
+also sets them beside the paper's published values (``tuning.paper_table1``)."""
 
 from __future__ import annotations
 
@@ -9,6 +11,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+from contactguard.tuning import paper_table1
 from contactguard.tuning.search import SearchResult
 
 TABLE_FILE = "table.md"
@@ -94,6 +97,9 @@ def library_markdown(report: dict[str, Any]) -> str:
         config_table(report["table"], chosen, sel, ["learning_rate", "max_features", "subsample"]),
         "",
     ]
+    comparison = paper_table1.compare(report)
+    if comparison is not None:
+        parts += ["Beside the paper's Table 1:", "", paper_table1.comparison_markdown(comparison), ""]
     if report.get("notes"):
         parts += [f"Note: {n}" for n in report["notes"]] + [""]
     return "\n".join(parts)
