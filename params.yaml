@@ -211,6 +211,12 @@ align:
     shape_eps_ppm: 300.0
     fibre_angles_deg: []
     reference_wavelength_nm: null
+    actuation: false
+    actuation_signals:
+    - position
+    - tension
+    actuation_tolerance_s: 0.005
+    actuation_lever_arm_mm: 2.5
   reference_window_s: 0.5
 cv:
   k: 4

@@ -24,4 +24,11 @@ features:                 # per-sample features (dataset.features); see docs/lab
   shape_eps_ppm: 300.0    # keeps the profile finite near straight
   fibre_angles_deg: []    # empty: evenly spaced
   reference_wavelength_nm: null  # per channel, nm; null: fitted from the offline sessions' start
+  # actuation inputs (docs/labels.md): the latest motor state per sample; off, as in
+  # the paper: neither grouped CV nor out-of-fold events improve with them, and the
+  # runner's packets carry FBG only (it refuses a model with them on)
+  actuation: false
+  actuation_signals: [position, tension]  # position, tension, bend (commanded, rad), tension_balance (diff, sum)
+  actuation_tolerance_s: 0.005  # a sample with no motor state this close before it is dropped
+  actuation_lever_arm_mm: 2.5   # the cables' lever arm, for bend
 reference_window_s: 0.5   # that start: the CM straight and free (the rig moves from ~0.8 s)
