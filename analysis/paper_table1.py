@@ -7,8 +7,8 @@ placements (the stylus sessions, placement_id probe*, left out), every row,
 k-fold k=4 choosing, stage 1 n_estimators {100,250,500} x max_depth {3,5,7}
 at lr 0.1, stage 2 the paper's learning rate x max features x sub-sample.
 The learning curves are skipped (they are not in Table 1). Writes
-OUT_DIR/reports/tune/<library>.{json,md} (with the table beside the paper's,
-``tuning.paper_table1``) and prints the comparison.
+OUT_DIR/<library>.json (the tune report) and OUT_DIR/<library>.md (its tables,
+with Table 1 beside the paper's, ``tuning.paper_table1``) and prints the comparison.
 
 Usage (after ``dvc repro``; sklearn's GBM takes tens of minutes, LightGBM minutes):
     python analysis/paper_table1.py [DATA_DIR] [--library lightgbm] [--out-dir reports/analysis/paper_table1]
@@ -19,12 +19,15 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import tempfile
 from pathlib import Path
 
 import pandas as pd
 
 from contactguard.config import compose, params_from_dict
+from contactguard.io import write_json_atomically, write_text_atomically
 from contactguard.tuning import paper_table1
+from contactguard.tuning.report import library_markdown
 from contactguard.tuning.data import from_frame
 
 
@@ -54,15 +57,22 @@ def main(argv: list[str] | None = None) -> int:
 
     from contactguard.stages import tune
 
-    args.out_dir.mkdir(parents=True, exist_ok=True)
-    os.chdir(args.out_dir)  # the stage writes reports/tune/ under the current directory
-    out = tune.run(params, args.library, data, log_mlflow=False)
+    out_dir = args.out_dir.resolve()
+    here = Path.cwd()
+    with tempfile.TemporaryDirectory(prefix="paper-table1-") as tmp:
+        os.chdir(tmp)  # the stage writes its reports/tune/ under the current directory; only ours are kept
+        try:
+            out = tune.run(params, args.library, data, log_mlflow=False)
+        finally:
+            os.chdir(here)
+    write_json_atomically(out, out_dir / f"{args.library}.json")
+    write_text_atomically(library_markdown(out) + "\n", out_dir / f"{args.library}.md")
     comparison = paper_table1.compare(out)
     if comparison is None:
         raise SystemExit("the tuned grid lacks the paper's Table 1 cells; check conf/experiment/paper.yaml")
     print(f"{args.library}: {len(table)} rows, placements {sorted(table['placement_id'].unique())}, chosen {out['chosen']['params']}")
     print(paper_table1.comparison_markdown(comparison))
-    print(f"wrote {args.out_dir / 'reports/tune' / (args.library + '.md')}")
+    print(f"wrote {out_dir / args.library}.json and .md")
     return 0
 
 

@@ -65,7 +65,7 @@ def test_the_note_says_where_the_pattern_differs() -> None:
     assert "unstable (std >= 1 points or mean >= 2 points below the table's best) in both: lr 0.6, all, sub-sample 1; lr 1, all, sub-sample 1; lr 1, all, sub-sample 0.2." in notes
     assert "in the paper only: lr 1, log2, sub-sample 1 (paper 82.1 ± 18.00, ours 98.0 ± 0.10)." in notes
     assert "in ours only: lr 0.6, all, sub-sample 0.2 (ours 90.0 ± 5.00, paper 98.2 ± 0.14)" in notes
-    assert "best cell by the paper's rule (highest k-fold mean, then lowest std) is the same: lr 0.6, log2, sub-sample 1" in notes
+    assert "best cell by the paper's rule (highest k-fold mean to 0.01 point, then lowest std) is the same: lr 0.6, log2, sub-sample 1" in notes
 
 
 def test_cells_at_another_depth_or_size_are_flagged() -> None:

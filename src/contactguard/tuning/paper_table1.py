@@ -23,6 +23,8 @@ from typing import Any
 
 import numpy as np
 
+from contactguard.tuning.search import MEAN_DECIMALS
+
 SOURCE = "the paper's Table 1 (K-fold (k=4) cross validation results, n_estimators=500, max_depth=3)"
 PAPER_N_ESTIMATORS = 500
 PAPER_MAX_DEPTH = 3
@@ -56,8 +58,10 @@ TABLE1 = (
 PAPER_CHOSEN = TABLE1[6]
 
 # a cell is "unstable" when its folds spread this much (percentage points) or its
-# mean falls this far below the table's best: the paper's two lr=1 cells at
-# 93.5 ± 6.95 and 82.1 ± 18.0 are far past both, its other cells within them
+# mean falls this far below the table's best. The paper's eight steady cells
+# keep std <= 0.23 and means within 1.1 points of its best; its lr 0.6/all/1.0
+# (± 1.48) and lr 1/all/1.0 (± 2.06) are past the first, lr 1/all/0.2 (93.5 ±
+# 6.95) and lr 1/log2/1.0 (82.1 ± 18.0) far past both
 UNSTABLE_STD_PCT = 1.0
 UNSTABLE_DROP_PCT = 2.0
 
@@ -146,12 +150,16 @@ def pattern_notes(rows: list[dict[str, Any]], n_estimators: Any = None, max_dept
         if only_ours:
             shown = "; ".join(f"{lab} (ours {om[labels.index(lab)]:.1f} ± {os_[labels.index(lab)]:.2f}, paper {pm[labels.index(lab)]:.1f} ± {ps[labels.index(lab)]:.2f})" for lab in only_ours)
             notes.append(f"unstable ({rule}) in ours only: {shown}.")
-    best_paper, best_ours = int(np.lexsort((ps, -pm))[0]), int(np.lexsort((os_, -om))[0])
+    # the tune stage's rule (search.choose): means compared to 0.01 point, then std, then grid order
+    def best(means: np.ndarray, stds: np.ndarray) -> int:
+        return int(np.lexsort((np.arange(len(means)), np.round(stds, MEAN_DECIMALS), -np.round(means, MEAN_DECIMALS - 2)))[0])
+
+    best_paper, best_ours = best(pm, ps), best(om, os_)
     if best_paper == best_ours:
-        notes.append(f"the best cell by the paper's rule (highest k-fold mean, then lowest std) is the same: {labels[best_ours]}.")
+        notes.append(f"the best cell by the paper's rule (highest k-fold mean to 0.01 point, then lowest std) is the same: {labels[best_ours]}.")
     else:
         notes.append(
-            f"the best cell by the paper's rule (highest k-fold mean, then lowest std) differs: the paper's {labels[best_paper]}, "
+            f"the best cell by the paper's rule (highest k-fold mean to 0.01 point, then lowest std) differs: the paper's {labels[best_paper]}, "
             f"ours {labels[best_ours]} ({om[best_ours]:.1f} ± {os_[best_ours]:.2f}; ours at the paper's cell {om[best_paper]:.1f} ± {os_[best_paper]:.2f})."
         )
     if len(rows) >= 3 and np.ptp(om) > 0 and np.ptp(pm) > 0:
