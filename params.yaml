@@ -217,6 +217,12 @@ align:
       lags_ms: []
       of: shape
       max_gap_ms: null
+    actuation: false
+    actuation_signals:
+    - position
+    - tension
+    actuation_tolerance_s: 0.005
+    actuation_lever_arm_mm: 2.5
   reference_window_s: 0.5
 cv:
   k: 4
