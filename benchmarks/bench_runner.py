@@ -59,8 +59,8 @@ def _per_row(fn: Any, rows: np.ndarray, setter: Any, n: int) -> dict[str, float]
 
 def candidates(clf: Any, onnx_bytes: bytes, x: np.ndarray, y: np.ndarray, n: int = 20000) -> dict[str, Any]:
     from contactguard.online.predictor import (
-        CompiledForestPredictor,
-        CompleteForestPredictor,
+        NumbaCompleteForestPredictor,
+        NumbaNodeForestPredictor,
         NumpyForestPredictor,
         OrtPredictor,
         parse_forest,
@@ -71,7 +71,7 @@ def candidates(clf: Any, onnx_bytes: bytes, x: np.ndarray, y: np.ndarray, n: int
     out: dict[str, Any] = {}
     forest = parse_forest(onnx_bytes)
     preds = [OrtPredictor(onnx_bytes, x.shape[1], m) for m in ("run", "ortvalue", "iobinding")]
-    preds += [NumpyForestPredictor(forest), CompiledForestPredictor(forest), CompleteForestPredictor(forest)]
+    preds += [NumpyForestPredictor(forest), NumbaNodeForestPredictor(forest), NumbaCompleteForestPredictor(forest)]
     for p in preds:
         got = []
         for r in rows[:1000]:

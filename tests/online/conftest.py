@@ -35,13 +35,6 @@ class TinyModel:
         return self.clf.predict_proba(x)[:, 1]
 
 
-@pytest.fixture(scope="session", autouse=True)
-def _compiled_predictor_cache(tmp_path_factory: pytest.TempPathFactory) -> Any:
-    with pytest.MonkeyPatch.context() as mp:
-        mp.setenv("CONTACTGUARD_CACHE_DIR", str(tmp_path_factory.mktemp("cg-cache")))
-        yield
-
-
 def session(seed: int = 0, duration_s: float = 6.0, session_id: str = "s0", nan_rows: tuple[int, ...] = ()) -> Session:
     s = synthetic_session(session_id, duration_s=duration_s, camera_rate_hz=None, seed=seed, ground_truth=True, role="unseen")
     if nan_rows:

@@ -10,9 +10,10 @@ from onnx import helper
 
 from contactguard.dataset.features import make_transform
 from contactguard.errors import ModelError
+from contactguard.learners.onnx_export import sklearn_to_onnx
 from contactguard.online.predictor import (
-    CompiledForestPredictor,
-    CompleteForestPredictor,
+    NumbaCompleteForestPredictor,
+    NumbaNodeForestPredictor,
     NumpyForestPredictor,
     OrtPredictor,
     parse_forest,
@@ -42,7 +43,7 @@ def test_onnxruntime_single_row_matches_sklearn(tiny_model: TinyModel, mode: str
     np.testing.assert_allclose(_single(pred, rows), tiny_model.clf.predict_proba(rows)[:, 1], atol=1e-5)
 
 
-@pytest.mark.parametrize("cls", [CompiledForestPredictor, CompleteForestPredictor, NumpyForestPredictor])
+@pytest.mark.parametrize("cls", [NumbaNodeForestPredictor, NumbaCompleteForestPredictor, NumpyForestPredictor])
 def test_tree_walks_match_onnxruntime_and_sklearn(tiny_model: TinyModel, cls) -> None:  # noqa: ANN001
     rows = _rows(tiny_model)
     forest = parse_forest(tiny_model.onnx_bytes)
@@ -55,10 +56,38 @@ def test_tree_walks_match_onnxruntime_and_sklearn(tiny_model: TinyModel, cls) ->
     assert np.abs(_single(pred, probes) - OrtPredictor(tiny_model.onnx_bytes, rows.shape[1]).predict_batch(probes)).max() <= 1e-6
 
 
-def test_auto_picks_a_compiled_walk_for_a_tree_ensemble(tiny_model: TinyModel) -> None:
+def test_auto_picks_the_fastest_trusted_predictor_for_a_tree_ensemble(tiny_model: TinyModel) -> None:
     sel = select_predictor(tiny_model.onnx_bytes, len(_rows(tiny_model)[0]))
-    assert sel.predictor.name in ("compiled", "compiled-complete")
-    assert any("median" in n and "against" in n for n in sel.notes), sel.notes
+    # every candidate was timed against the others, ONNX Runtime included
+    timing = next(n for n in sel.notes if "median" in n)
+    assert sel.predictor.name.startswith("numba-"), sel.notes
+    for other in ("numpy", "onnxruntime-run"):
+        assert other in timing, sel.notes
+
+
+def test_the_jit_is_paid_at_load_not_on_the_first_sample(tiny_model: TinyModel) -> None:
+    """Given a freshly selected predictor, when the first sample arrives, then
+    its prediction takes a loop period's fraction, not a compilation."""
+    import time
+
+    rows = _rows(tiny_model)
+    for choice in ("auto", "numba"):
+        sel = select_predictor(tiny_model.onnx_bytes, rows.shape[1], choice)
+        sel.predictor.x[:] = rows[0]
+        t0 = time.perf_counter()
+        sel.predictor.predict()
+        assert time.perf_counter() - t0 < 1e-3  # a compile takes 100s of ms
+
+
+def test_no_native_code_is_written_beside_the_model(tiny_model: TinyModel, tmp_path) -> None:  # noqa: ANN001
+    """The model folder stays data only: loading a predictor adds nothing to it."""
+    import shutil
+
+    folder = tmp_path / "model"
+    shutil.copytree(tiny_model.folder, folder)
+    before = sorted(p.name for p in folder.iterdir())
+    select_predictor((folder / "model.onnx").read_bytes(), len(_rows(tiny_model)[0]), "numba")
+    assert sorted(p.name for p in folder.iterdir()) == before
 
 
 def test_uneven_trees_padded_to_complete_ones_give_the_same_sums() -> None:
@@ -91,12 +120,38 @@ def test_uneven_trees_padded_to_complete_ones_give_the_same_sums() -> None:
                 stack += [(int(forest.nodes["true_child"][node]), d + 1), (int(forest.nodes["false_child"][node]), d + 1)]
     assert len(leaf_depths) >= 3, leaf_depths
     rows = np.vstack([probe_inputs(forest), x[:300], np.full((1, 5), np.nan, dtype=np.float32)])
-    complete, nodes = CompleteForestPredictor(forest), CompiledForestPredictor(forest)
+    complete, nodes = NumbaCompleteForestPredictor(forest), NumbaNodeForestPredictor(forest)
     got = _single(complete, rows)
     assert np.array_equal(got, _single(nodes, rows))
     ref = OrtPredictor(data, 5).predict_batch(rows[:-1])
     assert np.abs(got[:-1] - ref).max() <= 1e-6
     assert np.abs(got[len(rows) - 301:-1] - booster.predict(x[:300])).max() <= 1e-5
+
+
+def test_large_leaf_values_are_summed_as_onnxruntime_sums_them() -> None:
+    """HistGradientBoosting's leaves carry values of several units: summed in
+    float64 the pipeline's model missed ONNX Runtime by 4e-6 (and was refused);
+    summed as ONNX Runtime sums them (float32, in tree order, base last) the
+    walks give its probabilities to the bit."""
+    from sklearn.ensemble import HistGradientBoostingClassifier
+
+    rng = np.random.default_rng(7)
+    x = rng.normal(size=(4000, 6)).astype(np.float32)
+    y = (x[:, 0] - x[:, 1] * x[:, 2] > 0.2).astype(int)
+    clf = HistGradientBoostingClassifier(max_iter=50, max_depth=5, learning_rate=1.0, random_state=0).fit(x, y)
+    data = sklearn_to_onnx(clf, 6).SerializeToString()  # as the train stage exports it
+    forest = parse_forest(data)
+    assert np.abs(forest.value).max() > 2.0  # the leaves really are large
+    rows = np.vstack([probe_inputs(forest), x[:1000]])
+    ref = OrtPredictor(data, 6).predict_batch(rows)
+    for cls in (NumbaCompleteForestPredictor, NumbaNodeForestPredictor):
+        got = _single(cls(forest), rows)
+        assert np.abs(got - ref).max() <= 1.2e-7  # one float32 step at most
+        # float64 sums round elsewhere and match almost no row to the bit; the
+        # rare miss left is exp's last bit in another libm
+        assert (got == ref).mean() >= 0.99
+    # and the selection trusts them (it raises where no walk is within 1e-6)
+    assert select_predictor(data, 6, "numba").predictor.name.startswith("numba-")
 
 
 def _rewrite_modes(onnx_bytes: bytes, mode: bytes, swap: bool) -> bytes:
@@ -125,7 +180,8 @@ def test_other_split_modes_are_reproduced_exactly(tiny_model: TinyModel, mode: b
     leq = OrtPredictor(tiny_model.onnx_bytes, rows.shape[1]).predict_batch(rows)
     # the probes sit exactly on thresholds too, where < and <= part ways
     assert (np.abs(ref - leq).max() < 1e-9) == same_as_leq
-    assert np.abs(_single(CompiledForestPredictor(parse_forest(other)), rows) - ref).max() <= 1e-6
+    for cls in (NumbaNodeForestPredictor, NumbaCompleteForestPredictor):
+        assert np.abs(_single(cls(parse_forest(other)), rows) - ref).max() <= 1e-6
 
 
 def test_a_model_that_is_not_a_tree_ensemble_falls_back_to_onnxruntime() -> None:
@@ -140,8 +196,9 @@ def test_a_model_that_is_not_a_tree_ensemble_falls_back_to_onnxruntime() -> None
     assert any("not used" in n for n in sel.notes)
     sel.predictor.x[:] = x[0]
     assert abs(sel.predictor.predict() - clf.predict_proba(x[:1])[0, 1]) < 1e-5
-    with pytest.raises(ModelError, match="runner.predictor=compiled"):
-        select_predictor(data, 4, "compiled")
+    for choice in ("numba", "numpy"):
+        with pytest.raises(ModelError, match=f"runner.predictor={choice} is not possible"):
+            select_predictor(data, 4, choice)
 
 
 def test_wrong_feature_count_is_refused(tiny_model: TinyModel) -> None:
@@ -167,10 +224,10 @@ def _lightgbm_onnx(scale: float | None = None) -> tuple[bytes, np.ndarray]:
     return onx.SerializeToString(), x
 
 
-def test_lightgbm_graphs_get_the_compiled_walk_unless_the_output_is_altered() -> None:
+def test_lightgbm_graphs_get_the_numba_walk_unless_the_output_is_altered() -> None:
     data, x = _lightgbm_onnx()
-    sel = select_predictor(data, 3)
-    assert sel.predictor.name.startswith("compiled"), sel.notes
+    sel = select_predictor(data, 3, "numba")
+    assert sel.predictor.name.startswith("numba-"), sel.notes
     ref = OrtPredictor(data, 3).predict_batch(x[:50])
     assert np.abs(_single(sel.predictor, x[:50]) - ref).max() <= 1e-6
     scaled, _ = _lightgbm_onnx(scale=0.5)

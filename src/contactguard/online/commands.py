@@ -68,7 +68,7 @@ def register(app: typer.Typer) -> None:
         osc_host: Annotated[str | None, typer.Option(help="where OSC goes")] = None,
         osc_port: Annotated[int | None, typer.Option(help="where OSC goes")] = None,
         duration: Annotated[float | None, typer.Option(help="stop after this many seconds")] = None,
-        predictor: Annotated[str | None, typer.Option(help="auto, compiled or onnxruntime")] = None,
+        predictor: Annotated[str | None, typer.Option(help="auto, numba, numpy or onnxruntime")] = None,
         play: Annotated[bool, typer.Option(help="also play the built-in sound live (needs sounddevice)")] = False,
     ) -> None:
         """Stream FBG samples through the champion model and send OSC (Ctrl-C stops)."""

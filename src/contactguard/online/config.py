@@ -93,8 +93,9 @@ class SoundConfig(Section):
 class RunnerConfig(Section):
     # models:/<name>@<alias>, models:/<name>/<version>, or a models/<library>/ folder
     model_uri: str = Field(min_length=1)
-    # auto: the fastest predictor that reproduces ONNX Runtime within 1e-6
-    predictor: Literal["auto", "compiled", "onnxruntime"] = "auto"
+    # auto: the fastest of the numba walks, the numpy walk and ONNX Runtime
+    # that reproduces ONNX Runtime within 1e-6 (docs/online.md)
+    predictor: Literal["auto", "numba", "numpy", "onnxruntime"] = "auto"
     osc: OscConfig = OscConfig()
     stream: StreamConfig = StreamConfig()
     # a sensor silent longer than this is reported lost

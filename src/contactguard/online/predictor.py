@@ -6,38 +6,30 @@ sample's features into it, call ``predict()``, get the collision probability
 
 ``OrtPredictor``
     ONNX Runtime, one thread, preallocated input (the reference).
-``CompiledForestPredictor``
-    the ONNX tree ensemble walked node by node by a small C function compiled
-    with the system C compiler on first use (cached), called through ctypes.
-``CompleteForestPredictor``
-    the same trees padded to complete binary trees of one depth and stored
-    level by level (8 bytes a split), walked without a data-dependent branch:
-    ``i = 2i + 2 - (x[f] <= t)``. Smaller in cache and free of branch
-    mispredictions, so usually the fastest for shallow trees (docs/online.md).
+``NumbaCompleteForestPredictor``
+    the ONNX tree ensemble padded to complete binary trees of one depth and
+    stored level by level, walked by a numba function without a
+    data-dependent branch: ``i = 2i + 2 - (x[f] <= t)``.
+``NumbaNodeForestPredictor``
+    the same trees walked node by node by numba (for trees too deep to pad).
 ``NumpyForestPredictor``
-    the same walk vectorised over trees in numpy (kept for comparison).
+    the same walk vectorised over trees in numpy.
 
-:func:`select_predictor` times the compiled walks that reproduce ONNX Runtime
-within 1e-6 on probe inputs built from the trees' own thresholds (exact
-threshold values included, so ``<`` against ``<=`` is exercised) and keeps
-the fastest; figures are in docs/online.md and benchmarks/bench_runner.py.
+The walks are numba functions compiled on this machine at load (or read from
+numba's cache); the model artifact stays the ONNX file, data only, and no C
+compiler is needed. :func:`select_predictor` keeps the fastest candidate that
+reproduces ONNX Runtime within 1e-6 on probe inputs built from the trees' own
+thresholds (exact threshold values included, so ``<`` against ``<=`` is
+exercised); figures are in docs/online.md and benchmarks/bench_runner.py.
 """
 
 from __future__ import annotations
 
-import ctypes
-import hashlib
-import math
-import os
-import shutil
-import subprocess
-import sys
-import tempfile
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Protocol
 
 import numpy as np
+from numba import njit
 
 from contactguard.errors import ModelError
 
@@ -252,145 +244,7 @@ def _depth(nodes: np.ndarray, roots: np.ndarray) -> int:
         depth += 1
 
 
-# ---------------------------------------------------------------- compiled walk
-
-_C_SOURCE = r"""
-#include <math.h>
-#include <stdint.h>
-
-typedef struct { int32_t feature; float threshold; int32_t true_child; int32_t false_child; } cg_node;
-typedef struct {
-  const cg_node* nodes; const double* value; const int32_t* roots;
-  int32_t n_trees; int32_t logistic; double base;
-} cg_forest;
-
-/* Collision probability of one row x (float32, the model's features). */
-double cg_predict(const cg_forest* m, const float* x) {
-  double s = m->base;
-  const cg_node* nodes = m->nodes;
-  for (int32_t t = 0; t < m->n_trees; ++t) {
-    int32_t i = m->roots[t];
-    int32_t f;
-    while ((f = nodes[i].feature) >= 0)
-      i = (x[f] <= nodes[i].threshold) ? nodes[i].true_child : nodes[i].false_child;
-    s += m->value[i];
-  }
-  return m->logistic ? 1.0 / (1.0 + exp(-s)) : s;
-}
-
-/* The same sum over complete trees of depth `depth`, splits in level order
-   (children of i at 2i+1 when x <= threshold, else 2i+2), 2^depth leaves each. */
-typedef struct { int32_t feature; float threshold; } cg_split;
-typedef struct {
-  const cg_split* splits; const double* leaves;
-  int32_t n_trees; int32_t depth; int32_t logistic; double base;
-} cg_complete;
-
-double cg_predict_complete(const cg_complete* m, const float* x) {
-  const int32_t d = m->depth, n_inner = (1 << d) - 1;
-  const cg_split* sp = m->splits;
-  const double* v = m->leaves;
-  double s = m->base;
-  for (int32_t t = 0; t < m->n_trees; ++t, sp += n_inner, v += n_inner + 1) {
-    int32_t i = 0;
-    for (int32_t k = 0; k < d; ++k)
-      i = 2 * i + 2 - (x[sp[i].feature] <= sp[i].threshold);
-    s += v[i - n_inner];
-  }
-  return m->logistic ? 1.0 / (1.0 + exp(-s)) : s;
-}
-"""
-
-
-class _CComplete(ctypes.Structure):
-    _fields_ = [
-        ("splits", ctypes.c_void_p),
-        ("leaves", ctypes.c_void_p),
-        ("n_trees", ctypes.c_int32),
-        ("depth", ctypes.c_int32),
-        ("logistic", ctypes.c_int32),
-        ("base", ctypes.c_double),
-    ]
-
-
-class _CForest(ctypes.Structure):
-    _fields_ = [
-        ("nodes", ctypes.c_void_p),
-        ("value", ctypes.c_void_p),
-        ("roots", ctypes.c_void_p),
-        ("n_trees", ctypes.c_int32),
-        ("logistic", ctypes.c_int32),
-        ("base", ctypes.c_double),
-    ]
-
-
-def cache_dir() -> Path:
-    """Where the compiled walker is kept: ``CONTACTGUARD_CACHE_DIR``, else the user cache."""
-    if os.environ.get("CONTACTGUARD_CACHE_DIR"):
-        return Path(os.environ["CONTACTGUARD_CACHE_DIR"])
-    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "contactguard"
-
-
-_LIB: ctypes.CDLL | None = None
-
-
-def _compiled_library() -> ctypes.CDLL:
-    """The walker library, compiled once per machine and source (atomically, so
-    concurrent processes may race safely)."""
-    global _LIB
-    if _LIB is not None:
-        return _LIB
-    digest = hashlib.sha256((_C_SOURCE + sys.platform).encode()).hexdigest()[:16]
-    target = cache_dir() / f"forest-{digest}.so"
-    if not target.exists():
-        cc = os.environ.get("CC") or shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
-        if not cc:
-            raise Unavailable("no C compiler (cc, gcc or clang) on PATH")
-        target.parent.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
-            src, out = Path(tmp) / "forest.c", Path(tmp) / "forest.so"
-            src.write_text(_C_SOURCE)
-            try:
-                subprocess.run(
-                    [cc, "-O2", "-shared", "-fPIC", "-o", str(out), str(src), "-lm"],
-                    check=True, capture_output=True, timeout=120,
-                )
-            except (OSError, subprocess.SubprocessError) as err:
-                raise Unavailable(f"the C compiler failed ({err.__class__.__name__})") from None
-            os.replace(out, target)
-    try:
-        lib = ctypes.CDLL(str(target))
-    except OSError as err:
-        raise Unavailable(f"compiled walker cannot be loaded ({err})") from None
-    lib.cg_predict.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
-    lib.cg_predict.restype = ctypes.c_double
-    lib.cg_predict_complete.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
-    lib.cg_predict_complete.restype = ctypes.c_double
-    _LIB = lib
-    return lib
-
-
-class CompiledForestPredictor:
-    name = "compiled"
-
-    def __init__(self, forest: Forest) -> None:
-        lib = _compiled_library()
-        self.forest = forest
-        # The arrays must outlive the struct that points into them: kept on self.
-        self._nodes = np.ascontiguousarray(forest.nodes)
-        self._value = np.ascontiguousarray(forest.value, dtype=np.float64)
-        self._roots = np.ascontiguousarray(forest.roots, dtype=np.int32)
-        self._struct = _CForest(
-            self._nodes.ctypes.data, self._value.ctypes.data, self._roots.ctypes.data,
-            len(self._roots), int(forest.logistic), forest.base,
-        )
-        self.x = np.zeros(forest.n_features, dtype=np.float32)
-        self._fn = lib.cg_predict
-        self._args = (ctypes.addressof(self._struct), self.x.ctypes.data)
-
-    def predict(self) -> float:
-        return self._fn(*self._args)  # type: ignore[no-any-return]
-
+# ---------------------------------------------------------------- complete trees
 
 SPLIT_DTYPE = np.dtype([("feature", "<i4"), ("threshold", "<f4")])
 #: the padded layout is refused above this size (deep trees grow as 2^depth)
@@ -428,30 +282,101 @@ def complete_layout(forest: Forest, max_bytes: int = COMPLETE_MAX_BYTES) -> tupl
     return splits, leaves
 
 
-class CompleteForestPredictor:
-    name = "compiled-complete"
+# ---------------------------------------------------------------- numba walks
+#
+# Compiled by numba (a dependency already) on first use and cached beside this
+# module (numba's cache=True, keyed by the source and the CPU); nothing is
+# compiled into or shipped with a model: the trees stay arrays read from the
+# ONNX file. Each predictor calls its walk once on construction, so the JIT (or
+# the cache load) is paid at model load, never on the first sample.
+#
+# The arithmetic is ONNX Runtime's for float input: leaves summed in float32
+# in tree order, the base value added last, and its logistic
+# 1 / (1 + exp(-|v|)), mirrored for v < 0, in float32. Summed in float64
+# instead, a model with large leaf values (sklearn's HistGradientBoosting)
+# differed from ONNX Runtime by 4e-6; this way by at most one float32 step.
+
+
+@njit(cache=True, nogil=True)
+def _logistic32(v):  # noqa: ANN001, ANN202 (numba types)
+    e = np.float32(1.0) / (np.float32(1.0) + np.exp(-abs(v)))
+    return np.float32(1.0) - e if v < 0 else e
+
+
+@njit(cache=True, nogil=True)
+def _walk_complete(feature, threshold, leaves, depth, base, x):  # noqa: ANN001, ANN202 (numba types)
+    """Probability of row ``x`` over complete trees in level order: the
+    children of split i are 2i+1 (``x <= threshold``) and 2i+2."""
+    n_trees, n_inner = feature.shape
+    s = np.float32(0.0)
+    for t in range(n_trees):
+        i = 0
+        for _ in range(depth):
+            i = 2 * i + 2 - (x[feature[t, i]] <= threshold[t, i])
+        s += leaves[t, i - n_inner]
+    return _logistic32(s + base)
+
+
+@njit(cache=True, nogil=True)
+def _walk_nodes(feature, threshold, child, value, roots, base, x):  # noqa: ANN001, ANN202 (numba types)
+    """Probability of row ``x`` walking each tree node by node: ``child[i, 0]``
+    when ``x[feature[i]] <= threshold[i]``, else ``child[i, 1]``, until a leaf
+    (feature -1)."""
+    s = np.float32(0.0)
+    for t in range(roots.shape[0]):
+        i = roots[t]
+        f = feature[i]
+        while f >= 0:
+            i = child[i, 0] if x[f] <= threshold[i] else child[i, 1]
+            f = feature[i]
+        s += value[i]
+    return _logistic32(s + base)
+
+
+class NumbaCompleteForestPredictor:
+    """The complete-tree layout of :func:`complete_layout`, walked by numba."""
+
+    name = "numba-complete"
 
     def __init__(self, forest: Forest) -> None:
-        lib = _compiled_library()
         self.forest = forest
         splits, leaves = complete_layout(forest)
-        # kept on self: the struct points into them
-        self._splits = np.ascontiguousarray(splits.reshape(-1) if splits.size else np.zeros(1, SPLIT_DTYPE))
-        self._leaves = np.ascontiguousarray(leaves.reshape(-1))
-        self._struct = _CComplete(
-            self._splits.ctypes.data, self._leaves.ctypes.data,
-            len(forest.roots), forest.depth, int(forest.logistic), forest.base,
-        )
+        self._feature = np.ascontiguousarray(splits["feature"], dtype=np.int32)
+        self._threshold = np.ascontiguousarray(splits["threshold"], dtype=np.float32)
+        self._leaves = np.ascontiguousarray(leaves, dtype=np.float32)
+        self._depth = int(forest.depth)
+        self._base = np.float32(forest.base)
         self.x = np.zeros(forest.n_features, dtype=np.float32)
-        self._fn = lib.cg_predict_complete
-        self._args = (ctypes.addressof(self._struct), self.x.ctypes.data)
+        self.predict()  # the JIT (or numba's cache load) now, not on the first sample
 
     def predict(self) -> float:
-        return self._fn(*self._args)  # type: ignore[no-any-return]
+        return _walk_complete(self._feature, self._threshold, self._leaves, self._depth, self._base, self.x)  # type: ignore[no-any-return]
+
+
+class NumbaNodeForestPredictor:
+    """The ONNX node arrays walked node by node by numba (any depth)."""
+
+    name = "numba-nodes"
+
+    def __init__(self, forest: Forest) -> None:
+        self.forest = forest
+        nodes = forest.nodes
+        self._feature = np.ascontiguousarray(nodes["feature"], dtype=np.int32)
+        self._threshold = np.ascontiguousarray(nodes["threshold"], dtype=np.float32)
+        self._child = np.ascontiguousarray(np.stack([nodes["true_child"], nodes["false_child"]], axis=1), dtype=np.int32)
+        self._value = np.ascontiguousarray(forest.value, dtype=np.float32)
+        self._roots = np.ascontiguousarray(forest.roots, dtype=np.int32)
+        self._base = np.float32(forest.base)
+        self.x = np.zeros(forest.n_features, dtype=np.float32)
+        self.predict()  # the JIT (or numba's cache load) now, not on the first sample
+
+    def predict(self) -> float:
+        return _walk_nodes(self._feature, self._threshold, self._child, self._value, self._roots, self._base, self.x)  # type: ignore[no-any-return]
 
 
 class NumpyForestPredictor:
-    """All trees walked in lockstep, one level per step (depth steps)."""
+    """All trees walked in lockstep, one level per step (depth steps); the
+    same float32 arithmetic as the numba walks."""
 
     name = "numpy"
 
@@ -466,7 +391,8 @@ class NumpyForestPredictor:
         nxt[1::2] = nodes["true_child"]
         self._next = nxt
         self._roots = forest.roots.astype(np.intp)
-        self._value = forest.value
+        self._value = forest.value.astype(np.float32)
+        self._base = np.float32(forest.base)
         self._depth = forest.depth
         self.x = np.zeros(forest.n_features, dtype=np.float32)
 
@@ -475,8 +401,10 @@ class NumpyForestPredictor:
         i = self._roots
         for _ in range(self._depth):
             i = self._next[(i << 1) | go[i]]
-        s = float(self._value[i].sum()) + self.forest.base
-        return 1.0 / (1.0 + math.exp(-s))
+        # cumsum adds in order (sum() would add pairwise and round otherwise)
+        v = np.cumsum(self._value[i])[-1] + self._base
+        e = np.float32(1.0) / (np.float32(1.0) + np.exp(-abs(v)))
+        return float(np.float32(1.0) - e if v < 0 else e)
 
 
 # ---------------------------------------------------------------- selection
@@ -539,47 +467,61 @@ def time_per_row_ns(pred: Predictor, rows: np.ndarray, n: int = 3000) -> float:
     return float(np.median(ts))
 
 
-def select_predictor(onnx_bytes: bytes, n_features: int, choice: str = "auto") -> Selection:
-    """The predictor for ``choice`` (``auto``, ``compiled``, ``onnxruntime``).
+CHOICES = ("auto", "numba", "numpy", "onnxruntime")
 
-    ``auto`` and ``compiled`` time the compiled walks (node by node, and
-    complete trees level by level) that reproduce ONNX Runtime within 1e-6 on
-    probe rows and keep the fastest; ``auto`` falls back to ONNX Runtime when
-    neither can be used. The walks sum the same leaves in the same order, so
-    either gives the same probability to the last bit.
+
+def select_predictor(onnx_bytes: bytes, n_features: int, choice: str = "auto") -> Selection:
+    """The predictor for ``choice`` (one of :data:`CHOICES`).
+
+    ``auto`` times every candidate that reproduces ONNX Runtime within 1e-6 on
+    probe rows (the numba walks, the numpy walk and ONNX Runtime itself) and
+    keeps the fastest; ``numba`` and ``numpy`` keep the fastest walk of that
+    kind, or fail when none can be trusted for this model; ``onnxruntime``
+    uses ONNX Runtime without timing anything. The walks sum the same leaves
+    in the same order, so each gives the same probability to the last bit.
     """
+    if choice not in CHOICES:
+        raise ModelError(f"runner.predictor={choice} is not one of {', '.join(CHOICES)}")
     reference = OrtPredictor(onnx_bytes, n_features, mode="run")
     notes: list[str] = []
-    if choice in ("auto", "compiled"):
-        try:
-            forest = parse_forest(onnx_bytes)
-            if forest.n_features != n_features:
-                raise Unavailable(f"the trees read {forest.n_features} features, the model lists {n_features}")
-            probes = probe_inputs(forest)
-            timed: list[tuple[float, Predictor, float]] = []
-            for cls in (CompleteForestPredictor, CompiledForestPredictor):
-                try:
-                    pred = cls(forest)
-                    worst = agreement(pred, reference, probes)
-                    if worst > MATCH_TOLERANCE:
-                        raise Unavailable(f"differs from ONNX Runtime by {worst:.2e}")
-                except Unavailable as why:
-                    notes.append(f"{cls.name} not used: {why}")
-                    continue
-                timed.append((time_per_row_ns(pred, probes), pred, worst))
-            if not timed:
-                raise Unavailable("no compiled walk reproduces this model")
-            ns, best, worst = min(timed, key=lambda c: c[0])
-            others = ", ".join(f"{p.name} {t / 1e3:.1f} µs" for t, p, _ in timed if p is not best)
-            notes.append(
-                f"{best.name} tree walk ({len(forest.roots)} trees, depth {forest.depth}; "
-                f"matches ONNX Runtime within {worst:.1e}; median {ns / 1e3:.1f} µs a row"
-                + (f", against {others})" if others else ")")
-            )
-            return Selection(best, reference, notes)
-        except Unavailable as why:
-            if choice == "compiled":
-                raise ModelError(f"runner.predictor=compiled is not possible for this model: {why}; use auto or onnxruntime") from None
-            notes.append(f"compiled tree walk not used: {why}")
-    notes.append("ONNX Runtime, one thread, preallocated input")
-    return Selection(reference, reference, notes)
+    if choice == "onnxruntime":
+        return Selection(reference, reference, ["ONNX Runtime, one thread, preallocated input"])
+    kinds = {
+        "auto": (NumbaCompleteForestPredictor, NumbaNodeForestPredictor, NumpyForestPredictor),
+        "numba": (NumbaCompleteForestPredictor, NumbaNodeForestPredictor),
+        "numpy": (NumpyForestPredictor,),
+    }[choice]
+    timed: list[tuple[float, Predictor, float]] = []
+    try:
+        forest = parse_forest(onnx_bytes)
+        if forest.n_features != n_features:
+            raise Unavailable(f"the trees read {forest.n_features} features, the model lists {n_features}")
+    except Unavailable as why:
+        if choice != "auto":
+            raise ModelError(f"runner.predictor={choice} is not possible for this model: {why}; use auto or onnxruntime") from None
+        notes.append(f"tree walks not used: {why}")
+        probes = np.zeros((64, n_features), dtype=np.float32)
+    else:
+        probes = probe_inputs(forest)
+        for cls in kinds:
+            try:
+                pred = cls(forest)
+                worst = agreement(pred, reference, probes)
+                if worst > MATCH_TOLERANCE:
+                    raise Unavailable(f"differs from ONNX Runtime by {worst:.2e}")
+            except Unavailable as why:
+                notes.append(f"{cls.name} not used: {why}")
+                continue
+            timed.append((time_per_row_ns(pred, probes), pred, worst))
+        if not timed and choice != "auto":
+            raise ModelError(f"runner.predictor={choice} is not possible for this model: {'; '.join(notes)}; use auto or onnxruntime")
+    if choice == "auto":
+        timed.append((time_per_row_ns(reference, probes), reference, 0.0))
+    ns, best, worst = min(timed, key=lambda c: c[0])
+    others = ", ".join(f"{p.name} {t / 1e3:.1f} µs" for t, p, _ in timed if p is not best)
+    what = (
+        "ONNX Runtime, one thread, preallocated input" if best is reference
+        else f"{best.name} tree walk ({len(forest.roots)} trees, depth {forest.depth}; matches ONNX Runtime within {worst:.1e})"
+    )
+    notes.append(f"{what}; median {ns / 1e3:.1f} µs a row" + (f", against {others}" if others else ""))
+    return Selection(best, reference, notes)
