@@ -144,8 +144,69 @@ def test_patch_loads_without_errors(tmp_path: Path) -> None:
     log = "\n".join(line for line in r.stderr.splitlines() if not line.startswith("tried "))
     assert r.returncode == 0, log
     assert f"{PATCH} and succeeded" in log, log
-    assert "listening on 9001" in log, log
+    assert "listening on 127.0.0.1 9001" in log, log  # loopback only, by default
     assert not [line for line in log.splitlines() if ERRORS.search(line)], log
+
+
+def _other_address() -> str:
+    """An address of this machine that is not 127.0.0.1: the one its default
+    route leaves from, else 127.0.0.2 (Linux answers all of 127/8 on lo)."""
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        s.connect(("192.0.2.1", 9))  # no packet is sent: this only picks the source address
+        addr = s.getsockname()[0]
+    except OSError:
+        addr = "127.0.0.1"
+    finally:
+        s.close()
+    return addr if addr != "127.0.0.1" else "127.0.0.2"
+
+
+def _bound(port: int) -> list[str]:
+    """Local addresses with a UDP socket on ``port`` (``ss -uln``)."""
+    out = subprocess.run(["ss", "-Hnlu", f"sport = :{port}"], capture_output=True, text=True, timeout=5).stdout
+    return [line.split()[3].rsplit(":", 1)[0] for line in out.splitlines() if line.strip()]
+
+
+@pytest.mark.parametrize(
+    ("args", "bound", "hears_other"),
+    [("", "127.0.0.1", False), ("0.0.0.0", "0.0.0.0", True)],
+    ids=["default-loopback-only", "every-interface-when-asked"],
+)
+def test_patch_listens_only_where_it_is_told(tmp_path: Path, args: str, bound: str, hears_other: bool) -> None:
+    """Given [contactguard PORT] (or [contactguard PORT 0.0.0.0]), when /sensor 1
+    is sent to another address of this machine and then to 127.0.0.1, then the
+    default patch hears only the loopback one: nobody on the network can
+    silence or trigger the operator's sound."""
+    other = _other_address()
+    osc_port = free_udp_port()
+    harness = tmp_path / "listen.pd"
+    harness.write_text(
+        "#N canvas 0 0 600 300 12;\n"
+        f"#X obj 20 20 contactguard {osc_port} {args};\n"
+        "#X obj 20 60 print cg;\n"
+        "#X obj 20 100 loadbang;\n#X msg 20 125 ready;\n"
+        "#X connect 0 0 1 0;\n#X connect 2 0 3 0;\n#X connect 3 0 1 0;\n"
+    )
+    pd = PdProcess(_pd_command("-verbose", "-path", str(PATCH.parent), "-open", str(harness)), cwd=tmp_path)
+    try:
+        pd.wait_for(r"^cg: ready$", timeout=8)
+        assert f"listening on {bound} {osc_port}" in pd.text()
+        if shutil.which("ss"):
+            assert _bound(osc_port) == [bound]
+        with SimpleUDPClient(other, osc_port) as remote:
+            remote.send_message(f"{PREFIX}/sensor", 1)
+        if hears_other:
+            pd.wait_for(r"^cg: lost 0$", timeout=2)
+        else:
+            time.sleep(0.5)
+            assert "cg: lost 0" not in pd.text(), f"a packet sent to {other} reached the patch"
+            with SimpleUDPClient("127.0.0.1", osc_port) as local:
+                local.send_message(f"{PREFIX}/sensor", 1)
+            pd.wait_for(r"^cg: lost 0$", timeout=2)  # the same packet from loopback is heard
+        assert not [line for line in pd.text().splitlines() if ERRORS.search(line)], pd.text()
+    finally:
+        pd.close()
 
 
 class Heartbeat:
