@@ -88,8 +88,29 @@ def test_registry_sha_mismatch_is_refused(registry: str) -> None:
         client.set_model_version_tag("cg-test", "1", "onnx_sha256", good)
 
 
-@pytest.mark.parametrize("uri", ["models:/cg-test@nobody", "models:/no-such-model/1", "models:/cg-test/7"])
-def test_registry_miss_says_what_to_do(registry: str, uri: str) -> None:
-    with pytest.raises(RegistryError, match="evaluate stage") as err:
+@pytest.mark.parametrize(
+    ("uri", "fix"),
+    [
+        ("models:/cg-test@champion-b", "contactguard promote VERSION --alias champion-b"),
+        ("models:/cg-test/7", "'contactguard models' lists its versions"),
+        ("models:/no-such-model/1", "dvc repro"),
+    ],
+)
+def test_registry_miss_says_what_to_do(registry: str, uri: str, fix: str) -> None:
+    """A missing alias is fixed by promoting a version; a missing model by the pipeline."""
+    with pytest.raises(RegistryError, match="not in the registry") as err:
         load_model(uri, registry)
+    assert fix in str(err.value)
     assert "\n" not in str(err.value)
+
+
+def test_no_champion_names_the_promote_command(registry: str) -> None:
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(registry, registry)
+    client.delete_registered_model_alias("cg-test", "champion")
+    try:
+        with pytest.raises(RegistryError, match=r"'contactguard promote VERSION' \('contactguard models' lists them\)$"):
+            load_model("models:/cg-test@champion", registry)
+    finally:
+        client.set_registered_model_alias("cg-test", "champion", "1")

@@ -152,9 +152,17 @@ def _from_registry(uri: str, tracking_uri: str | None) -> OnlineModel:
             mv = client.get_model_version(name, m_version["version"])
     except MlflowException as err:
         first = str(err).splitlines()[0] if str(err) else err.__class__.__name__
+        try:  # which fix applies: a model never registered, or a missing alias or version of one
+            client.get_registered_model(name)
+            if m_alias:
+                flag = "" if m_alias["alias"] == "champion" else f" --alias {m_alias['alias']}"
+                fix = f"point the alias at a version with 'contactguard promote VERSION{flag}' ('contactguard models' lists them)"
+            else:
+                fix = "'contactguard models' lists its versions; use one of them (or promote one with 'contactguard promote VERSION')"
+        except MlflowException:
+            fix = "run the pipeline (dvc repro) so the evaluate stage registers it, or set MLFLOW_TRACKING_URI to the registry that holds it"
         raise RegistryError(
-            f"model {uri}: not in the registry at {tracking_uri or mlflow.get_registry_uri()} ({first}); "
-            "run the evaluate stage to register a champion, or set MLFLOW_TRACKING_URI"
+            f"model {uri}: not in the registry at {tracking_uri or mlflow.get_registry_uri()} ({first}); {fix}"
         ) from None
     recorded = (mv.tags or {}).get("onnx_sha256")
     if not recorded:
