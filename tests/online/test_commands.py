@@ -57,6 +57,9 @@ def test_run_refuses_a_model_of_another_layout_in_one_line(tiny_model: TinyModel
     assert out.returncode == 2
     err = out.stderr.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: ") and "another order" in err[0] and "Traceback" not in out.stderr
+    # it names the recording and the model, and a fix that applies to a replay
+    assert f"recording {csv_session}" in err[0] and f"model {other}" in err[0]
+    assert "runner.stream.channel_names" not in err[0] and "model trained on its layout" in err[0]
 
 
 def test_demo_writes_sound_and_plot_of_an_unseen_session(tiny_model: TinyModel, csv_session: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -90,3 +93,100 @@ def test_demo_without_a_pipeline_run_says_what_to_do(tmp_path: Path, monkeypatch
     monkeypatch.chdir(tmp_path)
     res = CliRunner().invoke(app, ["demo"])
     assert isinstance(res.exception, DatasetError) and "dvc repro" in str(res.exception)
+
+
+def _cli(args: list[str], cwd: Path, env: dict[str, str] | None = None, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+    import os
+
+    return subprocess.run(
+        [sys.executable, "-c", "from contactguard.cli import main; main()", *args],
+        capture_output=True, text=True, cwd=cwd, timeout=timeout, env={**os.environ, **(env or {})},
+    )
+
+
+def _one_error_line(out: subprocess.CompletedProcess[str]) -> str:
+    assert out.returncode != 0, out.stdout
+    assert "Traceback" not in out.stderr, out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: "), out.stderr
+    return lines[0]
+
+
+def test_run_listens_on_a_host_name(tiny_model: TinyModel, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    res = CliRunner().invoke(
+        app, ["run", "--host", "localhost", "--port", "0", "--duration", "0.2", "--model", str(tiny_model.folder),
+              "--osc-host", "localhost", "--osc-port", str(free_udp_port())],
+    )
+    assert res.exit_code == 0, res.output
+    assert "udp on 127.0.0.1:" in res.output and "OSC to 127.0.0.1:" in res.output
+
+
+def test_an_unknown_host_is_refused_before_the_model_is_loaded(tmp_path: Path) -> None:
+    """Given a host that does not resolve and a model that does not exist,
+    the host is what is reported: it was checked first, in one line."""
+    out = _cli(["run", "--host", "no-such-host.invalid", "--model", str(tmp_path / "no-model")], tmp_path)
+    line = _one_error_line(out)
+    assert "runner.stream.host" in line and "no-such-host.invalid" in line and "no-model" not in line
+
+
+def test_allow_from_on_the_command_line_drops_other_senders(tiny_model: TinyModel, tmp_path: Path) -> None:
+    import socket
+    import time
+
+    from contactguard.online import packet
+
+    port = free_udp_port()
+    proc = subprocess.Popen(
+        [sys.executable, "-c", "from contactguard.cli import main; main()", "run", "--port", str(port), "--duration", "4",
+         "--allow-from", "127.0.0.2", "--allow-from", "127.0.0.3", "--model", str(tiny_model.folder), "--osc-port", str(free_udp_port())],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
+    )
+    try:
+        # wait until it listens (the model loads first), then send from an address not allowed and from one allowed
+        assert proc.stderr is not None
+        while "listening:" not in (line := proc.stderr.readline()):
+            assert line, "the runner exited before listening"
+        values = np.full(9, 1550.0)
+        for k, host in enumerate(["127.0.0.1"] * 5 + ["127.0.0.3"] * 3):
+            tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            tx.bind((host, 0))
+            tx.sendto(packet.encode(k, time.monotonic_ns(), values), ("127.0.0.1", port))
+            tx.close()
+        stdout, _ = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    stats = json.loads(stdout.strip().splitlines()[-1])
+    assert stats["dropped"].get("not_allowed") == 5 and stats["received"] == 3
+
+
+def test_an_allow_from_that_is_not_an_address_is_refused_in_one_line(tmp_path: Path) -> None:
+    line = _one_error_line(_cli(["run", "--allow-from", "rig-pc", "--model", str(tmp_path / "no-model")], tmp_path))
+    assert "allow_from" in line and "'rig-pc' is not an IP address" in line
+
+
+def test_a_model_whose_reference_wavelengths_do_not_fit_its_channels_is_refused(tiny_model: TinyModel, csv_session: Path, tmp_path: Path) -> None:
+    """Given an 8-channel model whose metadata carries 9 reference wavelengths,
+    loading it names the model and what to do, not a training key."""
+    channels = tiny_model.channel_names[:8]
+    spec = {**tiny_model.spec, "reference_wavelength_nm": [1550.0] * 9}
+    bad = write_model_folder(tmp_path / "eight", tiny_model.clf, tiny_model.onnx_bytes, channels, spec)
+    line = _one_error_line(_cli(["sonify", str(csv_session), "-o", str(tmp_path / "x.wav"), "--model", str(bad)], tmp_path))
+    assert f"model {bad}" in line and "9 reference wavelengths for its 8 channels" in line and "re-train it" in line
+    assert "align.features" not in line
+    assert not (tmp_path / "x.wav").exists()
+
+
+def test_no_champion_says_to_promote_a_version(registry: str, tmp_path: Path) -> None:
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(registry, registry)
+    client.delete_registered_model_alias("cg-test", "champion")
+    try:
+        out = _cli(["run", "--model", "models:/cg-test@champion", "--duration", "0.1"], tmp_path, env={"MLFLOW_TRACKING_URI": registry})
+    finally:
+        client.set_registered_model_alias("cg-test", "champion", "1")
+    line = _one_error_line(out)
+    assert "models:/cg-test@champion" in line and "contactguard promote VERSION" in line and "evaluate stage" not in line

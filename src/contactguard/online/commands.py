@@ -26,6 +26,14 @@ def _settings() -> tuple[Any, str | None]:
     return RunnerConfig(model_uri="models:/contactguard-collision@champion"), os.environ.get("MLFLOW_TRACKING_URI") or "sqlite:///mlflow.db"
 
 
+def _source() -> Any:
+    """The ``source`` section ingest reads recordings with, or None outside a project."""
+    from contactguard import paths
+    from contactguard.config import load_params
+
+    return load_params().source if paths.PARAMS.exists() else None
+
+
 def _with(cfg: Any, **changes: Any) -> Any:
     """``cfg`` with the options given on the command line (None = keep), validated."""
     from contactguard.config import _format_error
@@ -61,7 +69,7 @@ def register(app: typer.Typer) -> None:
     def run(
         model: Annotated[str | None, typer.Option(help="models:/<name>@<alias>, models:/<name>/<version> or a models/<library> folder")] = None,
         source: Annotated[str | None, typer.Option(help="udp, osc, replay or lsl (runner.stream.kind)")] = None,
-        host: Annotated[str | None, typer.Option(help="address to listen on (udp, osc)")] = None,
+        host: Annotated[str | None, typer.Option(help="address or host name to listen on (udp, osc)")] = None,
         port: Annotated[int | None, typer.Option(help="port to listen on (udp, osc)")] = None,
         replay: Annotated[Path | None, typer.Option(help="replay this MCAP file or CSV session folder")] = None,
         speed: Annotated[float | None, typer.Option(help="replay speed, 1 = real time, 0 = as fast as possible")] = None,
@@ -69,15 +77,16 @@ def register(app: typer.Typer) -> None:
         osc_port: Annotated[int | None, typer.Option(help="where OSC goes")] = None,
         duration: Annotated[float | None, typer.Option(help="stop after this many seconds")] = None,
         predictor: Annotated[str | None, typer.Option(help="auto, numba, numpy or onnxruntime")] = None,
+        allow_from: Annotated[list[str] | None, typer.Option("--allow-from", help="accept packets only from this sender IP address (repeat for more; udp, osc)")] = None,
         play: Annotated[bool, typer.Option(help="also play the built-in sound live (needs sounddevice)")] = False,
     ) -> None:
         """Stream FBG samples through the champion model and send OSC (Ctrl-C stops)."""
         from rich.console import Console
 
-        from contactguard.online.model import check_layout
+        from contactguard.online.model import RECORDING_LAYOUT_FIX, check_layout
         from contactguard.online.runner import OscOut, Runner
         from contactguard.online.sound import LivePlayer
-        from contactguard.online.sources import LslSource, OscSource, ReplaySource, UdpSource, read_recording
+        from contactguard.online.sources import LslSource, OscSource, ReplaySource, UdpSource, read_recording, resolve_address
 
         console = Console(stderr=True, soft_wrap=True)
         cfg, tracking_uri = _settings()
@@ -88,15 +97,20 @@ def register(app: typer.Typer) -> None:
                 "stream.host": host, "stream.port": port,
                 "stream.replay_path": str(replay) if replay is not None else None,
                 "stream.replay_speed": speed, "osc.host": osc_host, "osc.port": osc_port,
+                "stream.allow_from": allow_from or None,
             },
         )
         stream = cfg.stream
+        # addresses are checked (names resolved) before the model's seconds of loading
+        if stream.kind in ("udp", "osc"):
+            resolve_address(stream.host, stream.port, "runner.stream.host")
+        cfg = _with(cfg, **{"osc.host": resolve_address(cfg.osc.host, cfg.osc.port, "runner.osc.host")[1][0]})
         mdl, detector, notes = _load(cfg, tracking_uri)
         if stream.kind == "replay":
             if not stream.replay_path:
                 raise ContactguardError("runner.stream.kind=replay needs a session: give --replay PATH")
-            session = read_recording(stream.replay_path, stream.channel_names)
-            check_layout(mdl, session.meta.channel_names, f"session {stream.replay_path}")
+            session = read_recording(stream.replay_path, _source())
+            check_layout(mdl, session.meta.channel_names, f"recording {stream.replay_path}", RECORDING_LAYOUT_FIX)
             src: Any = ReplaySource(session, stream.replay_speed)
             where = f"session {stream.replay_path} at {stream.replay_speed:g}x"
         elif stream.kind == "lsl":
@@ -138,7 +152,7 @@ def register(app: typer.Typer) -> None:
         model: Annotated[str | None, typer.Option(help="model URI or folder (default runner.model_uri)")] = None,
     ) -> None:
         """Render a recorded session as sound through the model (the runner's sound, offline)."""
-        from contactguard.online.model import check_layout
+        from contactguard.online.model import RECORDING_LAYOUT_FIX, check_layout
         from contactguard.online.runner import replay_trace
         from contactguard.online.sound import render_trace, write_wav
         from contactguard.online.sources import read_recording
@@ -146,8 +160,8 @@ def register(app: typer.Typer) -> None:
         cfg, tracking_uri = _settings()
         cfg = _with(cfg, model_uri=model)
         mdl, detector, _ = _load(cfg, tracking_uri)
-        rec = read_recording(session, cfg.stream.channel_names)
-        check_layout(mdl, rec.meta.channel_names, f"session {session}")
+        rec = read_recording(session, _source())
+        check_layout(mdl, rec.meta.channel_names, f"recording {session}", RECORDING_LAYOUT_FIX)
         trace = replay_trace(detector, rec)
         audio = render_trace(trace, cfg.sound, cfg.sensor_timeout_s)
         write_wav(audio, cfg.sound.sample_rate_hz, out)
@@ -164,5 +178,5 @@ def register(app: typer.Typer) -> None:
 
         cfg, tracking_uri = _settings()
         cfg = _with(cfg, model_uri=model, demo_dir=str(out_dir) if out_dir else None)
-        wav, png, summary = run_demo(cfg, tracking_uri, session_id)
+        wav, png, summary = run_demo(cfg, tracking_uri, session_id, _source())
         typer.echo(f"wrote {wav} and {png}: {summary}")

@@ -53,7 +53,10 @@ class StreamConfig(Section):
     @classmethod
     def _addresses(cls, v: list[str]) -> list[str]:
         for a in v:
-            ipaddress.ip_address(a)
+            try:
+                ipaddress.ip_address(a)
+            except ValueError:
+                raise ValueError(f"{a!r} is not an IP address; give the sender's address, e.g. 192.168.1.20") from None
         return v
 
     @field_validator("channel_names")

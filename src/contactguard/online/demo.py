@@ -10,7 +10,7 @@ import numpy as np
 from contactguard import paths
 from contactguard.errors import DatasetError
 from contactguard.io import atomic_path
-from contactguard.online.model import check_layout, load_model
+from contactguard.online.model import RECORDING_LAYOUT_FIX, check_layout, load_model
 from contactguard.online.runner import build_detector, replay_trace
 from contactguard.online.sound import Trace, render_trace, write_wav
 from contactguard.online.sources import read_recording
@@ -59,15 +59,16 @@ def plot_trace(trace: Trace, labels: tuple[np.ndarray, np.ndarray] | None, thres
     return path
 
 
-def run_demo(cfg: Any, tracking_uri: str | None, session_id: str | None) -> tuple[Path, Path, str]:
+def run_demo(cfg: Any, tracking_uri: str | None, session_id: str | None, source: Any = None) -> tuple[Path, Path, str]:
+    """``source``: the ``source`` section the session is read with (as ingest read it)."""
     import pandas as pd
 
     row = pick_unseen(session_id)
     sid = str(row["session_id"])
     model = load_model(cfg.model_uri, tracking_uri)
     detector, _ = build_detector(model, cfg)
-    session = read_recording(str(row["source_path"]), cfg.stream.channel_names)
-    check_layout(model, session.meta.channel_names, f"session {sid}")
+    session = read_recording(str(row["source_path"]), source)
+    check_layout(model, session.meta.channel_names, f"recording {row['source_path']} (session {sid})", RECORDING_LAYOUT_FIX)
     trace = replay_trace(detector, session)
     labels = None
     if paths.UNSEEN.exists():

@@ -58,18 +58,26 @@ def sha256_bytes(data: bytes) -> str:
 def load_model(uri: str, tracking_uri: str | None = None) -> OnlineModel:
     """Load and verify the model at ``uri`` (see the module docstring)."""
     if uri.startswith("models:/"):
-        return _from_registry(uri, tracking_uri)
+        return check_features(_from_registry(uri, tracking_uri))
     folder = Path(uri)
     if folder.is_dir():
-        return _from_folder(folder)
+        return check_features(_from_folder(folder))
     raise ModelError(
         f"model {uri!r}: neither a registry URI (models:/<name>@<alias> or models:/<name>/<version>) "
         "nor an existing model folder; run the train stage or fix runner.model_uri"
     )
 
 
-def check_layout(model: OnlineModel, stream_channels: list[str], where: str = "the stream") -> None:
-    """Refuse a model trained on another sensor layout (channel names and order)."""
+STREAM_LAYOUT_FIX = "use a model trained on this sensor layout or fix runner.stream.channel_names"
+RECORDING_LAYOUT_FIX = (
+    "replay it with a model trained on its layout ('contactguard models' lists them), or replay a recording "
+    "of the model's layout (a recording that does not name its channels takes source.channel_names)"
+)
+
+
+def check_layout(model: OnlineModel, stream_channels: list[str], where: str = "the stream", fix: str = STREAM_LAYOUT_FIX) -> None:
+    """Refuse a model trained on another sensor layout (channel names and order);
+    ``fix`` ends the message (:data:`RECORDING_LAYOUT_FIX` for a replay)."""
     if list(stream_channels) == list(model.channel_names):
         return
     m, s = list(model.channel_names), list(stream_channels)
@@ -80,9 +88,30 @@ def check_layout(model: OnlineModel, stream_channels: list[str], where: str = "t
     else:
         why = f"channels differ (model has {sorted(set(m) - set(s))}, stream has {sorted(set(s) - set(m))})"
     raise ModelError(
-        f"model {model.uri} expects channels {','.join(m)} but {where} has {','.join(s)} ({why}); "
-        "use a model trained on this sensor layout or fix runner.stream.channel_names"
+        f"model {model.uri} expects channels {','.join(m)} but {where} has {','.join(s)} ({why}); {fix}"
     )
+
+
+def check_features(model: OnlineModel) -> OnlineModel:
+    """Refuse, at load and naming the model, a feature spec its own channels
+    cannot feed (the transform would otherwise fail with a training key's name)."""
+    from contactguard.dataset.features import as_spec, make_transform
+    from contactguard.errors import DatasetError
+
+    name = model.uri + (f" version {model.version}" if model.version else "")
+    try:
+        spec = as_spec(model.features)
+        ref = spec.reference_wavelength_nm
+        if ref is not None and len(ref) != len(model.channel_names):
+            raise ModelError(
+                f"model {name}: its metadata gives {len(ref)} reference wavelengths for its {len(model.channel_names)} "
+                f"channels ({','.join(model.channel_names)}), so its features cannot be computed; re-train it "
+                "(dvc repro) or use another model ('contactguard models' lists them)"
+            )
+        make_transform(spec, model.channel_names)
+    except DatasetError as err:
+        raise ModelError(f"model {name}: its feature spec cannot be applied to its channels ({err}); re-train it (dvc repro) or use another model") from None
+    return model
 
 
 def _metadata_fields(uri: str, meta: dict[str, Any]) -> dict[str, Any]:

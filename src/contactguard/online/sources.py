@@ -11,7 +11,6 @@ never an exception: it is dropped, counted by reason in ``drops``, and
 from __future__ import annotations
 
 import importlib
-import ipaddress
 import math
 import socket
 import time
@@ -23,6 +22,7 @@ import numpy as np
 
 from contactguard.errors import ConfigError, ContactguardError, RecordingError
 from contactguard.online import packet
+from contactguard.recordings.config import SourceConfig
 from contactguard.recordings.session import Session
 
 
@@ -40,16 +40,27 @@ class Source(Protocol):
     def close(self) -> None: ...
 
 
-def _bind(host: str, port: int, what: str) -> socket.socket:
+def resolve_address(host: str, port: int, key: str) -> tuple[socket.AddressFamily, tuple]:  # type: ignore[type-arg]
+    """``(family, sockaddr)`` for ``host`` (an IP address, or a name such as
+    ``localhost`` this machine resolves) and ``port``; ``key`` names the
+    setting in the message. IPv4 is preferred where a name has both (Linux
+    resolves ``localhost`` to ::1 first; senders mostly write 127.0.0.1)."""
     try:
-        family = socket.AF_INET6 if ipaddress.ip_address(host).version == 6 else socket.AF_INET
-    except ValueError:
-        raise ConfigError(f"runner.stream.host: {host!r} is not an IP address; use one, e.g. 127.0.0.1") from None
+        infos = socket.getaddrinfo(host, port, type=socket.SOCK_DGRAM)
+    except (socket.gaierror, UnicodeError) as err:
+        why = getattr(err, "strerror", None) or str(err)
+        raise ConfigError(f"{key}: {host!r} does not resolve ({why}); give an IP address such as 127.0.0.1, or a name this machine resolves") from None
+    family, _, _, _, sockaddr = min(infos, key=lambda info: info[0] != socket.AF_INET)
+    return family, sockaddr
+
+
+def _bind(host: str, port: int, what: str) -> socket.socket:
+    family, sockaddr = resolve_address(host, port, "runner.stream.host")
     sock = socket.socket(family, socket.SOCK_DGRAM)
     # A deep receive buffer rides out a scheduling hiccup of the runner without loss.
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
     try:
-        sock.bind((host, port))
+        sock.bind(sockaddr)
     except OSError as err:
         sock.close()
         raise ContactguardError(f"{what}: cannot listen on {host}:{port} ({err.strerror}); choose another runner.stream.port") from None
@@ -179,22 +190,55 @@ class OscSource:
         self.sock.close()
 
 
-def read_recording(path: str | Path, channel_names: list[str] | None = None) -> Session:
-    """A recorded session (MCAP file or CSV session folder), read as recorded:
-    lost peaks stay NaN (the runner drops them as it would live)."""
-    from contactguard.recordings import csv_io, mcap_io
-    from contactguard.recordings.reading import ReadOptions
+def read_recording(path: str | Path, source: SourceConfig | None = None) -> Session:
+    """A recorded session (MCAP file or CSV session folder), read by ingest's
+    reader with ``source``, the pipeline's ``source`` section: its topics, CSV
+    layout, strictness, the channel names of recordings that do not name them,
+    and the recording's row of the manifest (:func:`manifest_row`), so a
+    recording the pipeline ingests replays with the same configuration.
+
+    One difference, on purpose: lost peaks stay NaN (no fill of short runs),
+    so the runner meets them as it would live. ``source`` None (outside a
+    project): the defaults, the manifest searched beside the recording.
+    """
+    from contactguard.recordings import csv_io
+    from contactguard.recordings.ingest import Recording
+    from contactguard.recordings.ingest import read_recording as read_for_ingest
 
     p = Path(path)
-    kw = {"channel_names": tuple(channel_names)} if channel_names else {}
-    options = ReadOptions(fill_nan_max_samples=0, verify_images=False, **kw)
     if p.is_dir() and csv_io.is_session_folder(p):
-        session, _ = csv_io.read_session(p, options=options)
+        fmt = "csv"
     elif p.is_file() and p.suffix.lower() == ".mcap":
-        session, _ = mcap_io.read_session(p, options=options)
+        fmt = "mcap"
     else:
         raise RecordingError(f"{p}: neither an MCAP file nor a CSV session folder (holding fbg.csv); give a recorded session")
+    if source is None:
+        source = SourceConfig(kind="folder", path=str(p.parent))
+    key, row = manifest_row(p, source)
+    session, _ = read_for_ingest(Recording(p, fmt, key), source.model_copy(update={"fill_nan_max_samples": 0}), row)
     return session
+
+
+def manifest_row(path: Path, source: SourceConfig) -> tuple[str, dict[str, str]]:
+    """The recording's key and its manifest row (empty when it has none).
+
+    The manifest is ``source.manifest`` at the root of the source folder when
+    the recording lies under it, as ingest reads it; else the nearest folder
+    above the recording that holds a file of that name (a recording copied out
+    with its manifest); else there is none.
+    """
+    from contactguard.recordings.ingest import discover, source_root
+    from contactguard.recordings.manifest import read_manifest
+
+    here = path.resolve()
+    root = source_root(source).resolve()
+    if not here.is_relative_to(root) or here == root:
+        root = next((d for d in here.parents if (d / source.manifest).is_file()), here.parent)
+    key = here.relative_to(root).as_posix()
+    if not (root / source.manifest).is_file():
+        return key, {}
+    recordings, _ = discover(root, source.manifest)
+    return key, read_manifest(root / source.manifest, {r.key for r in recordings}).get(key, {})
 
 
 class ReplaySource:
