@@ -53,7 +53,10 @@ class StreamConfig(Section):
     @classmethod
     def _addresses(cls, v: list[str]) -> list[str]:
         for a in v:
-            ipaddress.ip_address(a)
+            try:
+                ipaddress.ip_address(a)
+            except ValueError:
+                raise ValueError(f"{a!r} is not an IP address; give the sender's address, e.g. 192.168.1.20") from None
         return v
 
     @field_validator("channel_names")
@@ -93,8 +96,9 @@ class SoundConfig(Section):
 class RunnerConfig(Section):
     # models:/<name>@<alias>, models:/<name>/<version>, or a models/<library>/ folder
     model_uri: str = Field(min_length=1)
-    # auto: the fastest predictor that reproduces ONNX Runtime within 1e-6
-    predictor: Literal["auto", "compiled", "onnxruntime"] = "auto"
+    # auto: the fastest of the numba walks, the numpy walk and ONNX Runtime
+    # that reproduces ONNX Runtime within 1e-6 (docs/online.md)
+    predictor: Literal["auto", "numba", "numpy", "onnxruntime"] = "auto"
     osc: OscConfig = OscConfig()
     stream: StreamConfig = StreamConfig()
     # a sensor silent longer than this is reported lost
