@@ -4,9 +4,33 @@ stages:
   simulate:
     cmd: contactguard stage simulate
     deps:
+      - src/contactguard/artifact.py
+      - src/contactguard/config.py
+      - src/contactguard/decision.py
+      - src/contactguard/errors.py
+      - src/contactguard/io.py
+      - src/contactguard/paths.py
+      - src/contactguard/section.py
+      - src/contactguard/dataset/config.py
+      - src/contactguard/evaluation/config.py
+      - src/contactguard/learners/__init__.py
+      - src/contactguard/learners/base.py
+      - src/contactguard/learners/config.py
+      - src/contactguard/learners/onnx_export.py
+      - src/contactguard/online/config.py
+      - src/contactguard/recordings/config.py
+      - src/contactguard/recordings/csv_io.py
+      - src/contactguard/recordings/issues.py
+      - src/contactguard/recordings/mcap_io.py
+      - src/contactguard/recordings/reading.py
+      - src/contactguard/recordings/session.py
+      - src/contactguard/recordings/tables.py
       - src/contactguard/rig
-      - src/contactguard/recordings
       - src/contactguard/stages/simulate.py
+      - src/contactguard/tracking/config.py
+      - src/contactguard/tracking/runs.py
+      - src/contactguard/tuning/config.py
+      - src/contactguard/vision/config.py
     params:
       - sim
     outs:
@@ -21,8 +45,35 @@ stages:
     cmd: contactguard stage ingest
     deps:
       - ${source.path}
-      - src/contactguard/recordings
+      - src/contactguard/artifact.py
+      - src/contactguard/config.py
+      - src/contactguard/decision.py
+      - src/contactguard/errors.py
+      - src/contactguard/io.py
+      - src/contactguard/paths.py
+      - src/contactguard/section.py
+      - src/contactguard/dataset/config.py
+      - src/contactguard/evaluation/config.py
+      - src/contactguard/learners/__init__.py
+      - src/contactguard/learners/base.py
+      - src/contactguard/learners/config.py
+      - src/contactguard/learners/onnx_export.py
+      - src/contactguard/online/config.py
+      - src/contactguard/recordings/config.py
+      - src/contactguard/recordings/csv_io.py
+      - src/contactguard/recordings/ingest.py
+      - src/contactguard/recordings/issues.py
+      - src/contactguard/recordings/manifest.py
+      - src/contactguard/recordings/mcap_io.py
+      - src/contactguard/recordings/reading.py
+      - src/contactguard/recordings/session.py
+      - src/contactguard/recordings/tables.py
+      - src/contactguard/rig/config.py
       - src/contactguard/stages/ingest.py
+      - src/contactguard/tracking/config.py
+      - src/contactguard/tracking/runs.py
+      - src/contactguard/tuning/config.py
+      - src/contactguard/vision/config.py
     params:
       - source
     outs:
@@ -36,8 +87,31 @@ stages:
     cmd: contactguard stage label
     deps:
       - data/interim
-      - src/contactguard/vision
+      - src/contactguard/artifact.py
+      - src/contactguard/config.py
+      - src/contactguard/decision.py
+      - src/contactguard/errors.py
+      - src/contactguard/io.py
+      - src/contactguard/paths.py
+      - src/contactguard/section.py
+      - src/contactguard/dataset/config.py
+      - src/contactguard/evaluation/config.py
+      - src/contactguard/learners/__init__.py
+      - src/contactguard/learners/base.py
+      - src/contactguard/learners/config.py
+      - src/contactguard/learners/onnx_export.py
+      - src/contactguard/online/config.py
+      - src/contactguard/recordings/config.py
+      - src/contactguard/rig/config.py
       - src/contactguard/stages/label.py
+      - src/contactguard/tracking/config.py
+      - src/contactguard/tracking/runs.py
+      - src/contactguard/tuning/config.py
+      - src/contactguard/vision/config.py
+      - src/contactguard/vision/figure.py
+      - src/contactguard/vision/labels.py
+      - src/contactguard/vision/quality.py
+      - src/contactguard/vision/segment.py
     params:
       - vision
     outs:
@@ -55,8 +129,27 @@ stages:
     deps:
       - data/interim
       - data/labels
+      - src/contactguard/artifact.py
+      - src/contactguard/config.py
+      - src/contactguard/decision.py
+      - src/contactguard/errors.py
+      - src/contactguard/io.py
+      - src/contactguard/paths.py
+      - src/contactguard/section.py
       - src/contactguard/dataset
+      - src/contactguard/evaluation/config.py
+      - src/contactguard/learners/__init__.py
+      - src/contactguard/learners/base.py
+      - src/contactguard/learners/config.py
+      - src/contactguard/learners/onnx_export.py
+      - src/contactguard/online/config.py
+      - src/contactguard/recordings/config.py
+      - src/contactguard/rig/config.py
       - src/contactguard/stages/align.py
+      - src/contactguard/tracking/config.py
+      - src/contactguard/tracking/runs.py
+      - src/contactguard/tuning/config.py
+      - src/contactguard/vision/config.py
     params:
       - align
     outs:
@@ -73,9 +166,33 @@ stages:
     deps:
       - data/processed/offline.parquet
       - data/processed/dataset.json
+      - src/contactguard/artifact.py
+      - src/contactguard/config.py
+      - src/contactguard/decision.py
+      - src/contactguard/errors.py
+      - src/contactguard/io.py
+      - src/contactguard/paths.py
+      - src/contactguard/section.py
+      - src/contactguard/dataset/config.py
+      - src/contactguard/evaluation/config.py
+      - src/contactguard/evaluation/evaluate.py
+      - src/contactguard/evaluation/metrics.py
       - src/contactguard/learners
-      - src/contactguard/tuning
+      - src/contactguard/online/config.py
+      - src/contactguard/recordings/config.py
+      - src/contactguard/rig/config.py
       - src/contactguard/stages/tune.py
+      - src/contactguard/tracking/config.py
+      - src/contactguard/tracking/runs.py
+      - src/contactguard/training
+      - src/contactguard/tuning/backends.py
+      - src/contactguard/tuning/config.py
+      - src/contactguard/tuning/curves.py
+      - src/contactguard/tuning/cv.py
+      - src/contactguard/tuning/data.py
+      - src/contactguard/tuning/report.py
+      - src/contactguard/tuning/search.py
+      - src/contactguard/vision/config.py
     params:
       - seed
       - cv
@@ -96,6 +213,41 @@ stages:
       - reports/plots/tune/${item.library}_learning_curves.png:
           cache: false
 
+  tune_table:
+    # every library's tune report side by side; the deps are the reports of
+    # model.libraries (tests/test_dvc_deps.py checks they match params.yaml)
+    cmd: contactguard stage tune_table
+    deps:
+      - reports/tune/sklearn_gbm.json
+      - reports/tune/sklearn_hist.json
+      - reports/tune/xgboost.json
+      - reports/tune/lightgbm.json
+      - src/contactguard/artifact.py
+      - src/contactguard/config.py
+      - src/contactguard/decision.py
+      - src/contactguard/errors.py
+      - src/contactguard/io.py
+      - src/contactguard/paths.py
+      - src/contactguard/section.py
+      - src/contactguard/dataset/config.py
+      - src/contactguard/evaluation/config.py
+      - src/contactguard/learners
+      - src/contactguard/online/config.py
+      - src/contactguard/recordings/config.py
+      - src/contactguard/rig/config.py
+      - src/contactguard/stages/tune_table.py
+      - src/contactguard/tracking/config.py
+      - src/contactguard/tuning/config.py
+      - src/contactguard/tuning/cv.py
+      - src/contactguard/tuning/report.py
+      - src/contactguard/tuning/search.py
+      - src/contactguard/vision/config.py
+    params:
+      - model.libraries
+    outs:
+      - reports/tune/table.md:
+          cache: false
+
   train:
     matrix:
       library: ${model.libraries}
@@ -104,13 +256,33 @@ stages:
       - data/processed/offline.parquet
       - data/processed/dataset.json
       - reports/tune/${item.library}.json
-      - src/contactguard/learners
-      - src/contactguard/tuning
-      - src/contactguard/stages/train.py
+      - src/contactguard/artifact.py
+      - src/contactguard/config.py
       - src/contactguard/decision.py
+      - src/contactguard/errors.py
+      - src/contactguard/io.py
+      - src/contactguard/paths.py
+      - src/contactguard/section.py
+      - src/contactguard/dataset/config.py
       - src/contactguard/evaluation/config.py
       - src/contactguard/evaluation/evaluate.py
       - src/contactguard/evaluation/metrics.py
+      - src/contactguard/learners
+      - src/contactguard/online/config.py
+      - src/contactguard/recordings/config.py
+      - src/contactguard/rig/config.py
+      - src/contactguard/stages/train.py
+      - src/contactguard/tracking/config.py
+      - src/contactguard/tracking/runs.py
+      - src/contactguard/training
+      - src/contactguard/tuning/backends.py
+      - src/contactguard/tuning/config.py
+      - src/contactguard/tuning/curves.py
+      - src/contactguard/tuning/cv.py
+      - src/contactguard/tuning/data.py
+      - src/contactguard/tuning/report.py
+      - src/contactguard/tuning/search.py
+      - src/contactguard/vision/config.py
     params:
       - seed
       - cv
@@ -127,9 +299,26 @@ stages:
       - data/processed/unseen.parquet
       - models
       - reports/tune
-      - src/contactguard/evaluation
+      - src/contactguard/artifact.py
+      - src/contactguard/config.py
       - src/contactguard/decision.py
-      - src/contactguard/tracking/registry.py
+      - src/contactguard/errors.py
+      - src/contactguard/io.py
+      - src/contactguard/paths.py
+      - src/contactguard/section.py
+      - src/contactguard/dataset/config.py
+      - src/contactguard/evaluation
+      - src/contactguard/learners/__init__.py
+      - src/contactguard/learners/base.py
+      - src/contactguard/learners/config.py
+      - src/contactguard/learners/onnx_export.py
+      - src/contactguard/online/config.py
+      - src/contactguard/recordings/config.py
+      - src/contactguard/rig/config.py
+      - src/contactguard/stages/evaluate.py
+      - src/contactguard/tracking
+      - src/contactguard/tuning/config.py
+      - src/contactguard/vision/config.py
     params:
       - evaluate
       - mlflow

@@ -171,13 +171,14 @@ def _receiver(port_q: Any, capacity: int, prefix: str, done: Any, result: Any) -
 
 def stream(onnx_bytes: bytes, channels: list[str], values: np.ndarray, rate_hz: float, duration_s: float, malformed: float) -> dict[str, Any]:
     from contactguard.online.config import RunnerConfig
-    from contactguard.online.model import OnlineModel
+    from contactguard.artifact import ModelArtifact, ModelMetadata
     from contactguard.online.runner import OscOut, Runner, build_detector
     from contactguard.online.sources import UdpSource
 
     ctx = mp.get_context("spawn")
     cfg = RunnerConfig(model_uri="bench")
-    model = OnlineModel("bench", onnx_bytes, channels, channels, {"raw": True}, None, "sklearn_gbm")
+    meta = ModelMetadata(library="sklearn_gbm", feature_columns=channels, channel_names=channels, features={"raw": True})
+    model = ModelArtifact("bench", onnx_bytes, meta.to_dict(), meta)
     detector, notes = build_detector(model, cfg)
     port_q, results, done, ready = ctx.Queue(), ctx.Queue(), ctx.Event(), ctx.Event()
     n = int(rate_hz * duration_s)

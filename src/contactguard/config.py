@@ -12,10 +12,11 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any
+from collections.abc import Mapping
+from typing import Any, TypeVar
 
 import yaml
-from pydantic import Field, ValidationError
+from pydantic import BaseModel, Field, ValidationError
 
 from contactguard import paths
 from contactguard.dataset.config import AlignConfig
@@ -26,19 +27,9 @@ from contactguard.online.config import RunnerConfig
 from contactguard.recordings.config import SourceConfig
 from contactguard.rig.config import SimConfig
 from contactguard.section import Section
+from contactguard.tracking.config import MlflowConfig
 from contactguard.tuning.config import CVConfig, TuneConfig
 from contactguard.vision.config import VisionConfig
-
-
-class MlflowConfig(Section):
-    tracking_uri: str = "sqlite:///mlflow.db"
-    experiment: str = Field(min_length=1)
-    registered_model: str = Field(min_length=1)
-
-    def resolved_tracking_uri(self) -> str:
-        """``MLFLOW_TRACKING_URI`` wins over the configured one."""
-        return os.environ.get("MLFLOW_TRACKING_URI") or self.tracking_uri
-
 
 
 class Params(Section):
@@ -55,7 +46,12 @@ class Params(Section):
     runner: RunnerConfig
 
 
-def _format_error(err: ValidationError, source: str) -> str:
+FIX_IN_CONF = "fix it in conf/ and run 'contactguard config compose'"
+SectionT = TypeVar("SectionT", bound=BaseModel)
+
+
+def format_error(err: ValidationError, source: str, fix: str = FIX_IN_CONF) -> str:
+    """One line for a validation error: ``source``, the dotted key, what is wrong and ``fix``."""
     first = err.errors()[0]
     key = ".".join(str(p) for p in first["loc"]) or "(top level)"
     kind = first["type"]
@@ -69,7 +65,7 @@ def _format_error(err: ValidationError, source: str) -> str:
         shown = "" if isinstance(got, (dict, list)) else f" (got {got!r})"
         what = f"{first['msg']}{shown}"
     more = f" (and {len(err.errors()) - 1} more)" if len(err.errors()) > 1 else ""
-    return f"{source}: {key} {what}{more}; fix it in conf/ and run 'contactguard config compose'"
+    return f"{source}: {key} {what}{more}; {fix}"
 
 
 def params_from_dict(data: dict[str, Any], source: str = "params") -> Params:
@@ -77,7 +73,28 @@ def params_from_dict(data: dict[str, Any], source: str = "params") -> Params:
     try:
         return Params.model_validate(data)
     except ValidationError as err:
-        raise ConfigError(_format_error(err, source)) from None
+        raise ConfigError(format_error(err, source)) from None
+
+
+def with_overrides(
+    cfg: SectionT, changes: Mapping[str, Any], source: str = "command line", fix: str = "fix the option"
+) -> SectionT:
+    """``cfg`` with ``changes`` (dotted keys into the section, e.g. ``stream.port``;
+    a value of None keeps what is there), validated; a bad value is one line
+    naming ``source`` and the key."""
+    data = cfg.model_dump()
+    for dotted, value in changes.items():
+        if value is None:
+            continue
+        node = data
+        *parents, leaf = dotted.split(".")
+        for k in parents:
+            node = node[k]
+        node[leaf] = value
+    try:
+        return type(cfg).model_validate(data)
+    except ValidationError as err:
+        raise ConfigError(format_error(err, source, fix)) from None
 
 
 def load_params(path: str | os.PathLike[str] = paths.PARAMS) -> Params:

@@ -61,6 +61,30 @@ def write_text_atomically(text: str, path: str | os.PathLike[str]) -> Path:
     return Path(path)
 
 
+def read_json(path: str | os.PathLike[str], error: type[Exception] | None = None, hint: str = "rerun the stage that writes it") -> Any:
+    """Parse the JSON file at ``path``, or raise ``error`` (default
+    ``ContactguardError``) as one line naming the file, what is wrong and ``hint``
+    (what to do)."""
+    from contactguard.errors import ContactguardError
+
+    p = Path(path)
+    cls = error or ContactguardError
+    if not p.exists():
+        raise cls(f"{p}: not found; {hint}")
+    try:
+        return json.loads(p.read_text())
+    except json.JSONDecodeError as err:
+        raise cls(f"{p}: not valid JSON ({err.msg}, line {err.lineno}); {hint}") from None
+    except UnicodeDecodeError:
+        raise cls(f"{p}: not valid JSON (not UTF-8 text); {hint}") from None
+
+
+def sha256_bytes(data: bytes) -> str:
+    import hashlib
+
+    return hashlib.sha256(data).hexdigest()
+
+
 def sha256_file(path: str | os.PathLike[str]) -> str:
     """Hex sha256 of a file, read in 1 MiB blocks (data hashes, model hashes)."""
     import hashlib

@@ -30,6 +30,7 @@ LABELS = Path("data/labels/labels.parquet")
 PROCESSED = Path("data/processed")
 OFFLINE = PROCESSED / "offline.parquet"
 UNSEEN = PROCESSED / "unseen.parquet"
+DATASET_JSON = PROCESSED / "dataset.json"  # the feature columns and the spec that made them
 
 # tune / train / evaluate
 MODELS = Path("models")
@@ -37,13 +38,18 @@ REPORTS = Path("reports")
 FIGURES = REPORTS / "figures"
 BENCH = REPORTS / "bench"
 TUNE_REPORTS = REPORTS / "tune"
+TUNE_TABLE = TUNE_REPORTS / "table.md"  # every library side by side (the tune_table stage)
 PLOTS = REPORTS / "plots"
+TUNE_CURVES = PLOTS / "tune"
 INGEST_REPORT = REPORTS / "ingest.json"
 LABEL_REPORT = REPORTS / "label.json"
 ALIGN_REPORT = REPORTS / "align.json"
 SIMULATE_REPORT = REPORTS / "simulate.json"
-METRICS = REPORTS / "metrics.json"
+METRICS = REPORTS / "metrics.json"  # nested numbers only: dvc metrics diff / dvc exp show
+PROMOTION = REPORTS / "promotion.json"  # the registry decision, in words
 MODEL_CARD = REPORTS / "model_card.md"
+EVALUATE_FIGURES = FIGURES / "evaluate"  # PNG: timeline_<library>, roc, confusion, per_kind
+ROC = PLOTS / "evaluate" / "roc"  # <library>.json: fpr, tpr, threshold rows for DVC
 
 
 def model_dir(library: str) -> Path:
@@ -52,3 +58,15 @@ def model_dir(library: str) -> Path:
 
 def tune_report(library: str) -> Path:
     return TUNE_REPORTS / f"{library}.json"
+
+
+def tune_markdown(library: str) -> Path:
+    return TUNE_REPORTS / f"{library}.md"
+
+
+def curves_csv(library: str) -> Path:
+    return TUNE_CURVES / f"{library}_learning_curves.csv"
+
+
+def curves_png(library: str) -> Path:
+    return TUNE_CURVES / f"{library}_learning_curves.png"

@@ -11,6 +11,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from contactguard.artifact import ModelMetadata, write_model
+
 ROOT = Path(__file__).resolve().parents[2]
 FEATURES = ["f0", "f1", "f2"]
 RATE_HZ = 100.0
@@ -92,23 +94,18 @@ def train_tiny_model(
         target_opset={"": 17, "ai.onnx.ml": 3},
     )
     d = out / library
-    d.mkdir(parents=True, exist_ok=True)
-    (d / "model.onnx").write_bytes(onx.SerializeToString())
-    meta = {
-        "library": library,
-        "feature_columns": FEATURES,
-        "channel_names": [f"f{i}_n{j}" for i in range(3) for j in range(3)],
-        "features": {"kind": "synthetic"},
-        "params": {"n_estimators": 15, "max_depth": 2},
-        "data_hash": hashlib.sha256(offline.to_csv().encode()).hexdigest()[:16],
-        "fit_time_s": 0.1 + seed,
-        "native_file": "model.skops",
-        "onnx_file": "model.onnx",
-        "onnx_sha256": sha256(d / "model.onnx"),
-        "thresholds": thresholds or {"on": 0.6, "off": 0.4, "min_hold_s": 0.1},
-        "cv": {} if out_of_fold is None else {"out_of_fold": out_of_fold},
-    }
-    (d / "metadata.json").write_text(json.dumps(meta))
+    meta = ModelMetadata(
+        library=library,
+        feature_columns=FEATURES,
+        channel_names=[f"f{i}_n{j}" for i in range(3) for j in range(3)],
+        features={"kind": "synthetic"},
+        params={"n_estimators": 15, "max_depth": 2},
+        data_hash=hashlib.sha256(offline.to_csv().encode()).hexdigest()[:16],
+        fit_time_s=0.1 + seed,
+        thresholds=thresholds or {"on": 0.6, "off": 0.4, "min_hold_s": 0.1},
+        cv={} if out_of_fold is None else {"out_of_fold": out_of_fold},
+    )
+    write_model(d, onx.SerializeToString(), meta)
     return d, clf
 
 

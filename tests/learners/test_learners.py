@@ -13,7 +13,9 @@ import onnx
 import pytest
 
 from contactguard.errors import ModelError
-from contactguard.learners import LIBRARIES, build, get_learner, load_model
+from contactguard.artifact import ModelMetadata, write_model
+from contactguard.learners import LIBRARIES, build, get_learner
+from contactguard.training import load_native
 from contactguard.learners.base import Knobs, feature_fraction, features_per_split
 from contactguard.learners.onnx_export import check_parity, onnx_proba
 
@@ -112,33 +114,33 @@ def test_parity_check_names_the_library() -> None:
 def _model_dir(tmp_path: Path, library: str, xy) -> Path:
     X, y, _ = xy
     learner = build(library, KNOBS, seed=1).fit(X, y)
-    native = learner.save(tmp_path)
-    meta = {"library": library, "native_file": native.name, "params": KNOBS.to_dict(), "feature_columns": [f"c{i}" for i in range(X.shape[1])]}
-    (tmp_path / "metadata.json").write_text(json.dumps(meta))
-    return tmp_path
+    meta = ModelMetadata(library=library, feature_columns=[f"c{i}" for i in range(X.shape[1])], params=KNOBS.to_dict())
+    d = tmp_path / library
+    write_model(d, learner.to_onnx().SerializeToString(), meta, native=learner.save)
+    return d
 
 
 def test_load_model_reads_a_model_folder(tmp_path: Path, xy) -> None:
     X, y, _ = xy
     d = _model_dir(tmp_path, "lightgbm", xy)
-    model = load_model(d)
-    assert model.metadata["library"] == "lightgbm"
+    model = load_native(d)
+    assert model.library == "lightgbm"
     expected = build("lightgbm", KNOBS, seed=1).fit(X, y).predict_proba(X)
     np.testing.assert_array_equal(model.predict_proba(X), expected)
 
 
 def test_load_model_errors_name_the_file(tmp_path: Path, xy) -> None:
     with pytest.raises(ModelError, match=r"metadata\.json: not found"):
-        load_model(tmp_path)
+        load_native(tmp_path)
     d = _model_dir(tmp_path, "sklearn_hist", xy)
     meta = json.loads((d / "metadata.json").read_text())
     meta["feature_columns"] = meta["feature_columns"][:3]
     (d / "metadata.json").write_text(json.dumps(meta))
     with pytest.raises(ModelError, match="takes 12 features but metadata.json lists 3"):
-        load_model(d)
+        load_native(d)
     (d / "model.skops").write_bytes(b"not a zip")
     with pytest.raises(ModelError, match="model.skops: not a readable skops file"):
-        load_model(d)
+        load_native(d)
 
 
 def test_float32_floor_keeps_every_comparison() -> None:

@@ -4,6 +4,7 @@ a models/<library>/ folder and logged to a temporary sqlite registry."""
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import socket
@@ -14,6 +15,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from contactguard.artifact import ModelMetadata, write_model
 from contactguard.dataset.features import feature_names, make_transform
 from contactguard.recordings.session import Session
 from contactguard.recordings.synthetic import synthetic_session
@@ -59,23 +61,17 @@ def export_onnx(clf: Any, n_features: int) -> bytes:
 
 
 def write_model_folder(folder: Path, clf: Any, onnx_bytes: bytes, channels: list[str], spec: dict[str, Any], **overrides: Any) -> Path:
-    folder.mkdir(parents=True, exist_ok=True)
-    (folder / "model.onnx").write_bytes(onnx_bytes)
-    meta = {
-        "library": "sklearn_gbm",
-        "feature_columns": feature_names(spec, channels),
-        "channel_names": channels,
-        "features": spec,
-        "params": {"n_estimators": clf.n_estimators, "max_depth": clf.max_depth},
-        "data_hash": "test",
-        "fit_time_s": 0.1,
-        "native_file": None,
-        "onnx_file": "model.onnx",
-        "onnx_sha256": hashlib.sha256(onnx_bytes).hexdigest(),
-        "thresholds": THRESHOLDS,
-        "cv": {},
-    } | overrides
-    (folder / "metadata.json").write_text(json.dumps(meta))
+    meta = ModelMetadata(
+        library="sklearn_gbm",
+        feature_columns=feature_names(spec, channels),
+        channel_names=channels,
+        features=spec,
+        params={"n_estimators": clf.n_estimators, "max_depth": clf.max_depth},
+        data_hash="test",
+        fit_time_s=0.1,
+        thresholds=THRESHOLDS,
+    )
+    write_model(folder, onnx_bytes, dataclasses.replace(meta, **overrides))
     return folder
 
 

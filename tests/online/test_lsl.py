@@ -18,7 +18,8 @@ import numpy as np
 import pytest
 
 from contactguard.errors import ContactguardError
-from contactguard.online.model import check_layout, load_model
+from contactguard.artifact import load as load_model
+from contactguard.online.model import check_layout
 from contactguard.online.runner import OscOut, Runner, build_detector
 from contactguard.online.sources import LslSource
 from online.conftest import TinyModel, session

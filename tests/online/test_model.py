@@ -12,7 +12,8 @@ import pytest
 
 from contactguard.decision import Thresholds
 from contactguard.errors import ModelError, RegistryError
-from contactguard.online.model import check_layout, load_model
+from contactguard.artifact import load as load_model
+from contactguard.online.model import check_layout
 from online.conftest import THRESHOLDS, TinyModel
 
 

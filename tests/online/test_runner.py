@@ -16,7 +16,7 @@ from pythonosc.osc_message import OscMessage
 from contactguard.decision import apply_hysteresis
 from contactguard.online import packet
 from contactguard.online.config import RunnerConfig, StreamConfig
-from contactguard.online.model import load_model
+from contactguard.artifact import load as load_model
 from contactguard.online.runner import OscOut, Runner, build_detector, replay_trace
 from contactguard.online.sources import OscSource, ReplaySource, UdpSource
 from online.conftest import TinyModel, session

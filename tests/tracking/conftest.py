@@ -3,13 +3,13 @@ per test) and a tiny real model in docs/architecture.md's models/<library>/ layo
 
 from __future__ import annotations
 
-import hashlib
-import json
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+from contactguard.artifact import ModelMetadata, write_model
 
 N_FEATURES = 4
 
@@ -41,23 +41,17 @@ def make_model(tmp_path: Path, features: np.ndarray) -> Callable[..., tuple[Path
             target_opset={"": 17, "ai.onnx.ml": 3},
         )
         d = tmp_path / "models" / f"{library}-{seed}" / library
-        d.mkdir(parents=True)
-        (d / "model.onnx").write_bytes(onx.SerializeToString())
-        meta = {
-            "library": library,
-            "feature_columns": [f"x{i}" for i in range(N_FEATURES)],
-            "channel_names": ["f0_n0", "f1_n0", "f2_n0"],
-            "features": {"kind": "raw"},
-            "params": {"n_estimators": 10 + seed},
-            "data_hash": "d" * 16,
-            "fit_time_s": 0.5,
-            "native_file": "model.skops",
-            "onnx_file": "model.onnx",
-            "onnx_sha256": hashlib.sha256((d / "model.onnx").read_bytes()).hexdigest(),
-            "thresholds": {"on": 0.6, "off": 0.4, "min_hold_s": 0.25},
-            "cv": {},
-        }
-        (d / "metadata.json").write_text(json.dumps(meta))
+        meta = ModelMetadata(
+            library=library,
+            feature_columns=[f"x{i}" for i in range(N_FEATURES)],
+            channel_names=["f0_n0", "f1_n0", "f2_n0"],
+            features={"kind": "raw"},
+            params={"n_estimators": 10 + seed},
+            data_hash="d" * 16,
+            fit_time_s=0.5,
+            thresholds={"on": 0.6, "off": 0.4, "min_hold_s": 0.25},
+        )
+        write_model(d, onx.SerializeToString(), meta)
         return d, clf
 
     return make

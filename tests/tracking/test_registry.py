@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from contactguard.config import MlflowConfig
-from contactguard.errors import RegistryError
-from contactguard.evaluation.models import load_trained
+from contactguard import artifact
+from contactguard.errors import ModelError, RegistryError
+from contactguard.tracking.config import MlflowConfig
 from contactguard.tracking import registry
 from contactguard.tracking.runs import stage_run
 
@@ -22,7 +22,7 @@ NAME = "cg-test"
 
 def register(uri: str, model_dir: Path, tags: dict | None = None) -> registry.Registered:
     cfg = MlflowConfig(tracking_uri=uri, experiment="registry-test", registered_model=NAME)
-    model = load_trained(model_dir)
+    model = artifact.load(model_dir)
     example = np.zeros((3, len(model.feature_columns)), np.float32)
     with stage_run(cfg, "evaluate"):
         return registry.register_trained(registry.connect(uri), NAME, model, example, {"cv_score": 0.9} | (tags or {}))
@@ -38,12 +38,12 @@ def test_champion_uri_loads_a_model_with_the_trained_probabilities(
     registry.promote(client, NAME, reg.version, reason="test", by="pytest")
 
     # when: the runner's path, models:/<name>@champion
-    fetched = registry.fetch(f"models:/{NAME}@champion", registry_uri)
+    fetched = artifact.load(f"models:/{NAME}@champion", registry_uri)
 
     # then: same probabilities as the sklearn model, metadata and tags intact
     import onnxruntime as ort
 
-    sess = ort.InferenceSession(str(fetched.onnx_path), providers=["CPUExecutionProvider"])
+    sess = ort.InferenceSession(fetched.onnx_bytes, providers=["CPUExecutionProvider"])
     (proba,) = sess.run(["probabilities"], {"input": features})
     np.testing.assert_allclose(proba[:, 1], clf.predict_proba(features)[:, 1], atol=1e-5)
     meta = json.loads((model_dir / "metadata.json").read_text())
@@ -102,8 +102,8 @@ def test_an_altered_artifact_is_refused_on_load(registry_uri: str, make_model: C
     reg = register(registry_uri, make_model()[0])
     stored = next((tmp_path / "mlartifacts").rglob("model.onnx"))
     stored.write_bytes(stored.read_bytes() + b"\x00")
-    with pytest.raises(RegistryError, match="sha256"):
-        registry.fetch(f"models:/{NAME}/{reg.version}", registry_uri)
+    with pytest.raises(ModelError, match="sha256"):
+        artifact.load(f"models:/{NAME}/{reg.version}", registry_uri)
 
 
 def test_asking_for_what_is_not_there_is_one_line_saying_what_to_do(registry_uri: str, make_model: Callable) -> None:
@@ -115,6 +115,6 @@ def test_asking_for_what_is_not_there_is_one_line_saying_what_to_do(registry_uri
         registry.promote(client, NAME, "7", reason="x", by="pytest")
     assert "version 7" in str(err.value) and "contactguard models" in str(err.value)
     with pytest.raises(RegistryError, match="has no alias 'champion'.*contactguard promote"):
-        registry.fetch(f"models:/{NAME}@champion", registry_uri)
+        artifact.load(f"models:/{NAME}@champion", registry_uri)
     with pytest.raises(RegistryError, match="not usable"):
         registry.promote(client, NAME, "1", alias="latest", reason="x", by="pytest")

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from contactguard import paths
-from contactguard.learners import LIBRARIES, load_model
-from contactguard.stages import train, tune
+from contactguard.learners import LIBRARIES
+from contactguard import training
 from contactguard.tuning.synthetic import make_offline
 
 from tuning_support import ROOT, stage_params
@@ -25,10 +25,10 @@ pytestmark = pytest.mark.slow
 @pytest.mark.parametrize("library", LIBRARIES)
 def test_every_library_tunes_and_trains(project: Path, offline, library: str) -> None:
     p = stage_params()
-    out = tune.run(p, library, offline)
-    meta = train.run(p, library, offline)
+    out = training.tune(p, library, offline)
+    meta = training.train(p, library, offline)
     assert meta["params"] == out["chosen"]["params"]
-    model = load_model(paths.model_dir(library))
+    model = training.load_native(paths.model_dir(library))
     acc = float(np.mean((model.predict_proba(offline.X) >= 0.5) == offline.y))
     assert acc > 0.9
 

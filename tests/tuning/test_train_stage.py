@@ -15,9 +15,8 @@ import pytest
 
 from contactguard import paths
 from contactguard.errors import ModelError
-from contactguard.learners import load_model
 from contactguard.learners.onnx_export import onnx_proba
-from contactguard.stages import train, tune
+from contactguard import training
 
 from tuning_support import stage_params
 
@@ -29,7 +28,7 @@ CONTRACT_KEYS = {
 
 def _tuned(library: str, offline) -> object:
     p = stage_params(curves={"enabled": False, "learning_rates": [1.0], "subsamples": [1.0]})
-    tune.run(p, library, offline, log_mlflow=False)
+    training.tune(p, library, offline, log_mlflow=False)
     return p
 
 
@@ -37,7 +36,7 @@ def test_model_folder_follows_the_contract(project: Path, offline) -> None:
     import onnx
 
     p = _tuned("sklearn_hist", offline)
-    meta = train.run(p, "sklearn_hist", offline, log_mlflow=False)
+    meta = training.train(p, "sklearn_hist", offline, log_mlflow=False)
     d = paths.model_dir("sklearn_hist")
     on_disk = json.loads((d / "metadata.json").read_text())
     assert CONTRACT_KEYS <= on_disk.keys() and on_disk == json.loads(json.dumps(meta))
@@ -50,7 +49,7 @@ def test_model_folder_follows_the_contract(project: Path, offline) -> None:
     assert on_disk["params"] == report["chosen"]["params"]
     assert on_disk["cv"]["score"] == report["chosen"]["grouped"]["mean"]
 
-    model = load_model(d)
+    model = training.load_native(d)
     onx = onnx.load(str(d / "model.onnx"))
     np.testing.assert_allclose(onnx_proba(onx, offline.X), model.predict_proba(offline.X), atol=1e-5)
 
@@ -59,7 +58,7 @@ def test_train_measures_the_gates_figures_out_of_fold(project: Path, offline) ->
     """Every offline sample predicted by a model that did not see its
     placement, then the hysteresis and the event matching evaluate uses."""
     p = _tuned("lightgbm", offline)
-    oof = train.run(p, "lightgbm", offline, log_mlflow=False)["cv"]["out_of_fold"]
+    oof = training.train(p, "lightgbm", offline, log_mlflow=False)["cv"]["out_of_fold"]
     from contactguard.evaluation.metrics import contact_events
 
     assert oof["n_samples"] == len(offline.y)
@@ -71,7 +70,7 @@ def test_train_measures_the_gates_figures_out_of_fold(project: Path, offline) ->
     assert oof["false_alarms_per_min"] >= 0.0 and 0.0 <= oof["balanced_accuracy"] <= 1.0
     # subsampled rows hold no whole session: no event figures
     sub = replace(p, model=p.model.model_copy(update={"oof_max_rows": 500}))
-    assert train.run(sub, "lightgbm", offline, log_mlflow=False)["cv"]["out_of_fold"] is None
+    assert training.train(sub, "lightgbm", offline, log_mlflow=False)["cv"]["out_of_fold"] is None
 
 
 def test_unfaithful_onnx_fails_the_stage_naming_the_library(project: Path, offline, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -80,22 +79,22 @@ def test_unfaithful_onnx_fails_the_stage_naming_the_library(project: Path, offli
     def off_by_a_bit(model, X):
         return onnx_proba(model, X) + 1e-4
 
-    monkeypatch.setattr(train, "onnx_proba", off_by_a_bit)
+    monkeypatch.setattr(training.fit, "onnx_proba", off_by_a_bit)
     with pytest.raises(ModelError, match="lightgbm: ONNX probabilities differ"):
-        train.run(p, "lightgbm", offline, log_mlflow=False)
+        training.train(p, "lightgbm", offline, log_mlflow=False)
     assert not paths.model_dir("lightgbm").exists()
 
 
 def test_train_needs_its_tune_report(project: Path, offline) -> None:
     with pytest.raises(ModelError, match=r"reports/tune/xgboost.json: not found; run 'contactguard stage tune --library xgboost'"):
-        train.run(stage_params(), "xgboost", offline, log_mlflow=False)
+        training.train(stage_params(), "xgboost", offline, log_mlflow=False)
 
 
 def test_train_logs_the_native_model_and_metadata_to_mlflow(project: Path, offline) -> None:
     import mlflow
 
     p = _tuned("xgboost", offline)
-    meta = train.run(p, "xgboost", offline, log_mlflow=True)
+    meta = training.train(p, "xgboost", offline, log_mlflow=True)
     client = mlflow.tracking.MlflowClient()
     exp = mlflow.get_experiment_by_name(p.mlflow.experiment)
     (run,) = [r for r in client.search_runs([exp.experiment_id]) if r.info.run_name == "train-xgboost"]
@@ -106,4 +105,4 @@ def test_train_logs_the_native_model_and_metadata_to_mlflow(project: Path, offli
     (logged,) = mlflow.search_logged_models(experiment_ids=[exp.experiment_id], output_format="list")
     pyfunc = mlflow.pyfunc.load_model(f"models:/{logged.model_id}")
     assert pyfunc.metadata.signature is not None
-    np.testing.assert_allclose(np.asarray(pyfunc.predict(offline.X[:20])).ravel(), load_model(paths.model_dir("xgboost")).predict_proba(offline.X[:20]), atol=1e-6)
+    np.testing.assert_allclose(np.asarray(pyfunc.predict(offline.X[:20])).ravel(), training.load_native(paths.model_dir("xgboost")).predict_proba(offline.X[:20]), atol=1e-6)

@@ -11,8 +11,9 @@ import pandas as pd
 import pytest
 
 from contactguard import paths
+from contactguard.tuning.report import write_combined_table
 from contactguard.errors import ConfigError, DatasetError
-from contactguard.stages import tune
+from contactguard import training
 from contactguard.tuning.data import load_offline, read_spec
 
 from tuning_support import stage_params
@@ -20,7 +21,7 @@ from tuning_support import stage_params
 
 def test_tune_report_has_the_contract_keys_and_both_cvs(project: Path, offline) -> None:
     p = stage_params()
-    out = tune.run(p, "xgboost", offline, log_mlflow=False)
+    out = training.tune(p, "xgboost", offline, log_mlflow=False)
     report = json.loads(paths.tune_report("xgboost").read_text())
     assert report == json.loads(json.dumps(out))
     assert report["library"] == "xgboost" and report["select_by"] == "grouped"
@@ -42,21 +43,21 @@ def test_tune_report_has_the_contract_keys_and_both_cvs(project: Path, offline) 
 
 def test_learning_curves_are_written_for_dvc_plots(project: Path, offline) -> None:
     p = stage_params()
-    out = tune.run(p, "lightgbm", offline, log_mlflow=False)
-    curves = pd.read_csv(tune.curves_csv("lightgbm"))
+    out = training.tune(p, "lightgbm", offline, log_mlflow=False)
+    curves = pd.read_csv(paths.curves_csv("lightgbm"))
     n_iter = out["chosen"]["params"]["n_estimators"]
     assert list(curves["iteration"]) == list(range(1, n_iter + 1))
     assert set(curves.columns) == {"iteration", "lr1_ss1", "lr0.3_ss1", "lr1_ss0.5", "lr0.3_ss0.5"}
     assert (curves.drop(columns="iteration") > 0).all().all()
     # boosting lowers the held-out loss from its first iteration
     assert curves["lr0.3_ss1"].iloc[-1] < curves["lr0.3_ss1"].iloc[0]
-    assert tune.curves_png("lightgbm").read_bytes().startswith(b"\x89PNG")
+    assert paths.curves_png("lightgbm").read_bytes().startswith(b"\x89PNG")
 
 
 def test_select_by_kfold_chooses_by_kfold(project: Path, offline) -> None:
     p = stage_params()
     p.cv = p.cv.model_copy(update={"select_by": "kfold"})
-    out = tune.run(p, "lightgbm", offline, log_mlflow=False)
+    out = training.tune(p, "lightgbm", offline, log_mlflow=False)
     assert out["select_by"] == "kfold"
     assert out["chosen"]["kfold"]["mean"] == max(r["kfold"]["mean"] for r in out["table"])
 
@@ -69,8 +70,9 @@ def test_combined_table_lists_every_tuned_library(project: Path, offline) -> Non
     )
     hist = None
     for lib in ("lightgbm", "sklearn_hist"):
-        hist = tune.run(p, lib, offline, log_mlflow=False)
-    table = (paths.TUNE_REPORTS / "table.md").read_text()
+        hist = training.tune(p, lib, offline, log_mlflow=False)
+    write_combined_table([paths.tune_report(lib) for lib in ("lightgbm", "sklearn_hist")], paths.TUNE_TABLE)
+    table = paths.TUNE_TABLE.read_text()
     assert "| lightgbm |" in table and "| sklearn_hist |" in table
     # hist has no row bagging: subsample 1 and 0.5 are the same model, and the report says so
     assert "has no row subsampling" in table
@@ -82,7 +84,7 @@ def test_mlflow_parent_and_one_child_per_configuration(project: Path, offline) -
     import mlflow
 
     p = stage_params(curves={"enabled": True, "learning_rates": [1.0], "subsamples": [1.0]})
-    out = tune.run(p, "lightgbm", offline, log_mlflow=True)
+    out = training.tune(p, "lightgbm", offline, log_mlflow=True)
     exp = mlflow.get_experiment_by_name(p.mlflow.experiment)
     runs = mlflow.search_runs([exp.experiment_id], output_format="list")
     parents = [r for r in runs if "mlflow.parentRunId" not in r.data.tags]
@@ -116,4 +118,4 @@ def test_missing_dataset_and_unknown_library_say_what_to_do(project: Path, offli
     with pytest.raises(DatasetError, match="offline.parquet: not found; run 'dvc repro align'"):
         load_offline(project / "data/processed/offline.parquet")
     with pytest.raises(ConfigError, match="'xgboost' is not in model.libraries"):
-        tune.run(stage_params(["lightgbm"]), "xgboost", offline, log_mlflow=False)
+        training.tune(stage_params(["lightgbm"]), "xgboost", offline, log_mlflow=False)

@@ -9,7 +9,7 @@ from typing import Any
 
 import yaml
 
-from contactguard.config import MlflowConfig
+from contactguard.tracking.config import MlflowConfig
 from contactguard.evaluation.config import EvaluateConfig
 from contactguard.learners.config import ModelConfig
 from contactguard.tuning.config import CVConfig, TuneConfig

@@ -24,8 +24,8 @@ from contactguard.tracking.runs import flatten, git_commit, stage_run
 if TYPE_CHECKING:
     from mlflow import MlflowClient
 
-    from contactguard.config import MlflowConfig
-    from contactguard.evaluation.models import TrainedModel
+    from contactguard.tracking.config import MlflowConfig
+    from contactguard.artifact import ModelArtifact
 
 # the unseen figures every version carries as tags (overall, vision labels)
 TAGGED = (
@@ -82,7 +82,7 @@ def register_results(
     mlflow_cfg: MlflowConfig,
     client: MlflowClient,
     results: list[LibraryResult],
-    models: dict[str, TrainedModel],
+    models: dict[str, ModelArtifact],
     unseen: pd.DataFrame,
 ) -> None:
     """One nested run per library (its unseen metrics, its logged model) and one

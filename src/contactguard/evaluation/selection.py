@@ -11,13 +11,13 @@ pass every configured gate.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from contactguard.errors import ContactguardError
+from contactguard.io import read_json
 from contactguard.evaluation.config import GatesConfig
 
 
@@ -33,12 +33,7 @@ class CvScore:
 def read_cv_score(path: str | Path, library: str) -> CvScore:
     """The chosen configuration's cross-validated score from a tune report."""
     p = Path(path)
-    if not p.exists():
-        raise ContactguardError(f"{p}: not found; tune {library} first ('dvc repro tune')")
-    try:
-        report = json.loads(p.read_text())
-    except json.JSONDecodeError as err:
-        raise ContactguardError(f"{p}: not valid JSON ({err.msg}, line {err.lineno}); rerun 'dvc repro tune'") from None
+    report = read_json(p, ContactguardError, f"tune {library} first ('dvc repro tune')")
     select_by = report.get("select_by")
     chosen = report.get("chosen", {})
     try:

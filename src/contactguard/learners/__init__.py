@@ -1,20 +1,21 @@
-"""Learning libraries behind one interface, and loading a trained model folder.
+"""Learning libraries behind one interface.
 
-``get_learner(library)`` gives the :class:`~contactguard.learners.base.Learner`
-class of a library; ``load_model(model_dir)`` reads ``models/<library>/``
-(metadata.json and the native file) and gives an object with
-``predict_proba(X) -> (n,)`` and ``metadata``.
+Each learning library is one module here, named as the library is in
+``params.yaml`` (``xgboost.py`` for ``xgboost``), holding one concrete
+:class:`~contactguard.learners.base.Learner` subclass. The registry below lists
+the modules without importing them (so reading the config does not load
+XGBoost), and ``get_learner(library)`` imports the one asked for: a fifth library
+is one new module plus its entry in ``conf/model``'s ``libraries``.
+``build(library, knobs)`` gives an unfitted learner.
 """
 
 from __future__ import annotations
 
 import importlib
-import json
+import inspect
 import os
-from pathlib import Path
+import pkgutil
 from typing import Any
-
-import numpy as np
 
 from contactguard.errors import ModelError
 
@@ -28,75 +29,32 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 from contactguard.learners.base import Knobs, Learner  # noqa: E402
 
-_MODULES = {
-    "sklearn_gbm": ("contactguard.learners.sklearn_gbm", "SklearnGbm"),
-    "sklearn_hist": ("contactguard.learners.sklearn_hist", "SklearnHist"),
-    "xgboost": ("contactguard.learners.xgb", "Xgboost"),
-    "lightgbm": ("contactguard.learners.lgbm", "Lightgbm"),
-}
-LIBRARIES = tuple(_MODULES)
-METADATA_FILE = "metadata.json"
-ONNX_FILE = "model.onnx"
+# modules of this package that hold no learner (private ones start with "_")
+_NOT_LEARNERS = frozenset({"base", "config", "onnx_export"})
 
-__all__ = ["LIBRARIES", "Knobs", "Learner", "LoadedModel", "build", "get_learner", "load_model"]
+
+LIBRARIES = tuple(
+    sorted(m.name for m in pkgutil.iter_modules(__path__) if not m.name.startswith("_") and m.name not in _NOT_LEARNERS)
+)
+
+__all__ = ["LIBRARIES", "Knobs", "Learner", "build", "get_learner"]
 
 
 def get_learner(library: str) -> type[Learner]:
-    if library not in _MODULES:
+    if library not in LIBRARIES:
         raise ModelError(f"unknown library {library!r}; expected one of: {', '.join(LIBRARIES)}")
-    module, name = _MODULES[library]
-    return getattr(importlib.import_module(module), name)  # type: ignore[no-any-return]
+    module = importlib.import_module(f"{__name__}.{library}")
+    found = [
+        cls
+        for _, cls in inspect.getmembers(module, inspect.isclass)
+        if issubclass(cls, Learner) and not inspect.isabstract(cls) and cls.__module__ == module.__name__
+    ]
+    if len(found) != 1 or found[0].library != library:
+        raise ModelError(f"{module.__file__}: expected one Learner subclass with library = {library!r}, found {[c.__name__ for c in found]}")
+    return found[0]
 
 
 def build(library: str, knobs: Knobs | dict[str, Any], seed: int = 0, n_threads: int = 1) -> Learner:
     """An unfitted learner of ``library`` with the paper's knobs."""
     k = knobs if isinstance(knobs, Knobs) else Knobs.from_dict(knobs)
     return get_learner(library)(k, seed=seed, n_threads=n_threads)
-
-
-class LoadedModel:
-    """A trained model folder: the native model plus its metadata."""
-
-    def __init__(self, learner: Learner, metadata: dict[str, Any], model_dir: Path) -> None:
-        self.learner = learner
-        self.metadata = metadata
-        self.model_dir = model_dir
-
-    @property
-    def library(self) -> str:
-        return str(self.metadata["library"])
-
-    @property
-    def feature_columns(self) -> list[str]:
-        return list(self.metadata["feature_columns"])
-
-    def predict_proba(self, X: np.ndarray) -> np.ndarray:
-        """Collision probability, float64 shape (n,), for features (n, F) in
-        ``metadata["feature_columns"]`` order."""
-        return self.learner.predict_proba(X)
-
-    def __repr__(self) -> str:
-        return f"LoadedModel({self.library!r}, {self.model_dir})"
-
-
-def load_model(model_dir: str | Path, n_threads: int = 1) -> LoadedModel:
-    """Load ``models/<library>/`` written by the train stage."""
-    d = Path(model_dir)
-    meta_path = d / METADATA_FILE
-    if not meta_path.exists():
-        raise ModelError(f"{meta_path}: not found; run 'contactguard stage train --library <library>' first")
-    try:
-        metadata = json.loads(meta_path.read_text())
-    except json.JSONDecodeError as err:
-        raise ModelError(f"{meta_path}: not valid JSON ({err.msg} at line {err.lineno}); retrain the model") from None
-    for key in ("library", "native_file", "params", "feature_columns"):
-        if key not in metadata:
-            raise ModelError(f"{meta_path}: missing {key!r}; retrain the model")
-    cls = get_learner(metadata["library"])
-    learner = cls.load(d / metadata["native_file"], knobs=Knobs.from_dict(metadata["params"]), n_threads=n_threads)
-    if learner.n_features != len(metadata["feature_columns"]):
-        raise ModelError(
-            f"{d}: the native model takes {learner.n_features} features but metadata.json lists "
-            f"{len(metadata['feature_columns'])}; retrain the model"
-        )
-    return LoadedModel(learner, metadata, d)

@@ -6,6 +6,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from contactguard.learners import _skops
 from contactguard.learners.base import Learner
 
@@ -29,6 +31,23 @@ class SklearnLearner(Learner):
     @property
     def native_model(self) -> Any:
         return self._model
+
+    def log_mlflow(self, model_dir: Path, X_example: np.ndarray) -> None:
+        import importlib.metadata as md
+
+        import mlflow
+        from mlflow.models import infer_signature
+
+        mlflow.sklearn.log_model(
+            self.native_model,
+            name="model",
+            serialization_format="skops",
+            skops_trusted_types=_skops.trusted_types(model_dir / self.native_file),
+            signature=infer_signature(X_example, self.native_model.predict_proba(X_example)),
+            input_example=X_example,
+            pyfunc_predict_fn="predict_proba",
+            pip_requirements=[f"scikit-learn=={md.version('scikit-learn')}", f"skops=={md.version('skops')}"],
+        )
 
     def _to_onnx(self, n_features: int) -> Any:
         from contactguard.learners.onnx_export import sklearn_to_onnx

@@ -211,6 +211,13 @@ class Learner(ABC):
     def native_model(self) -> Any:
         """The library's own fitted object (for MLflow's flavours and ONNX)."""
 
+    # -- MLflow --------------------------------------------------------------
+    @abstractmethod
+    def log_mlflow(self, model_dir: Path, X_example: np.ndarray) -> None:
+        """Log the native model in the active MLflow run through the library's own
+        flavour (no pickle), as ``model``, with a signature and ``X_example`` as
+        input example; ``model_dir`` holds the saved native file."""
+
     # -- ONNX ----------------------------------------------------------------
     @abstractmethod
     def _to_onnx(self, n_features: int) -> Any: ...

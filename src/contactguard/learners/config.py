@@ -6,9 +6,11 @@ from typing import Literal
 
 from pydantic import Field
 
+from contactguard.learners import LIBRARIES
 from contactguard.section import Section
 
-Library = Literal["sklearn_gbm", "sklearn_hist", "xgboost", "lightgbm"]
+# the names come from the learner registry: a new learner module is a new name
+Library = Literal[LIBRARIES]  # type: ignore[valid-type]
 
 
 class ModelConfig(Section):

@@ -14,10 +14,10 @@ from typing import Any
 
 import numpy as np
 
+from contactguard.artifact import PROBABILITIES, session
 from contactguard.errors import ModelError
 
 INPUT = "input"
-PROBABILITIES = "probabilities"
 LABEL = "label"
 PARITY_ATOL = 1e-5
 
@@ -137,16 +137,6 @@ def normalise(model: Any, library: str) -> Any:
     entry.key, entry.value = "library", library
     onnx.checker.check_model(model)
     return model
-
-
-def session(model: Any) -> Any:
-    import onnxruntime as ort
-
-    opts = ort.SessionOptions()
-    opts.intra_op_num_threads = 1
-    opts.inter_op_num_threads = 1
-    opts.log_severity_level = 3  # the converters' shapes are fixed; keep ORT quiet
-    return ort.InferenceSession(model.SerializeToString(), sess_options=opts, providers=["CPUExecutionProvider"])
 
 
 def onnx_proba(model: Any, X: np.ndarray) -> np.ndarray:

@@ -10,7 +10,8 @@ import numpy as np
 from contactguard import paths
 from contactguard.errors import DatasetError
 from contactguard.io import atomic_path
-from contactguard.online.model import check_layout, load_model
+from contactguard import artifact
+from contactguard.online.model import check_layout
 from contactguard.online.runner import build_detector, replay_trace
 from contactguard.online.sound import Trace, render_trace, write_wav
 from contactguard.online.sources import read_recording
@@ -64,7 +65,7 @@ def run_demo(cfg: Any, tracking_uri: str | None, session_id: str | None) -> tupl
 
     row = pick_unseen(session_id)
     sid = str(row["session_id"])
-    model = load_model(cfg.model_uri, tracking_uri)
+    model = artifact.load(cfg.model_uri, tracking_uri)
     detector, _ = build_detector(model, cfg)
     session = read_recording(str(row["source_path"]), cfg.stream.channel_names)
     check_layout(model, session.meta.channel_names, f"session {sid}")

@@ -39,9 +39,9 @@ from typing import Protocol
 
 import numpy as np
 
+from contactguard.artifact import PROBABILITIES, session
 from contactguard.errors import ModelError
 
-PROBABILITIES = "probabilities"
 MATCH_TOLERANCE = 1e-6
 
 
@@ -59,21 +59,6 @@ class Unavailable(Exception):
 # ---------------------------------------------------------------- ONNX Runtime
 
 
-def ort_session(onnx_bytes: bytes):  # noqa: ANN201 (onnxruntime types)
-    import onnxruntime as ort
-
-    so = ort.SessionOptions()
-    so.intra_op_num_threads = 1
-    so.inter_op_num_threads = 1
-    so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
-    so.add_session_config_entry("session.intra_op.allow_spinning", "0")
-    so.log_severity_level = 3
-    try:
-        return ort.InferenceSession(onnx_bytes, so, providers=["CPUExecutionProvider"])
-    except Exception as err:  # onnxruntime raises its own untyped errors on a bad model
-        raise ModelError(f"ONNX model cannot be loaded by ONNX Runtime ({str(err).splitlines()[0][:200]}); re-export it") from None
-
-
 class OrtPredictor:
     """ONNX Runtime on one preallocated (1, F) float32 input.
 
@@ -85,7 +70,7 @@ class OrtPredictor:
     def __init__(self, onnx_bytes: bytes, n_features: int, mode: str = "run") -> None:
         import onnxruntime as ort
 
-        self.session = ort_session(onnx_bytes)
+        self.session = session(onnx_bytes)
         inputs = self.session.get_inputs()
         outputs = [o.name for o in self.session.get_outputs()]
         if len(inputs) != 1:

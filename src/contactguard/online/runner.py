@@ -27,7 +27,7 @@ import numpy as np
 from contactguard.decision import Hysteresis, Thresholds
 from contactguard.errors import ConfigError
 from contactguard.online.config import RunnerConfig, ThresholdsConfig
-from contactguard.online.model import OnlineModel
+from contactguard.artifact import ModelArtifact as OnlineModel
 from contactguard.online.predictor import Predictor, select_predictor
 
 

@@ -2,4 +2,4 @@
 ``contactguard.stages.NAME.main()``, which reads params, calls the library and
 writes its outputs atomically."""
 
-STAGES = ("simulate", "ingest", "label", "align", "tune", "train", "evaluate")
+STAGES = ("simulate", "ingest", "label", "align", "tune", "tune_table", "train", "evaluate")

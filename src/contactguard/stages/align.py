@@ -20,8 +20,6 @@ from contactguard.config import load_params
 from contactguard.errors import DatasetError, RecordingError
 from contactguard.io import atomic_path, write_json_atomically
 
-DATASET_JSON = paths.PROCESSED / "dataset.json"
-
 
 def _read(path: Path, what: str, columns: list[str] | None = None, required: bool = True) -> pd.DataFrame | None:
     if not path.exists():
@@ -50,7 +48,7 @@ def run(params: Any, *, progress: bool | None = None, log_mlflow: bool = True) -
         tmp.mkdir(parents=True)
         offline.to_parquet(tmp / paths.OFFLINE.name, index=False)
         unseen.to_parquet(tmp / paths.UNSEEN.name, index=False)
-        write_json_atomically(meta, tmp / DATASET_JSON.name)
+        write_json_atomically(meta, tmp / paths.DATASET_JSON.name)
     report = {
         "offline_samples": int(len(offline)),
         "unseen_samples": int(len(unseen)),

@@ -8,16 +8,15 @@ import json
 
 import pandas as pd
 
-from contactguard import paths
+from contactguard import artifact, paths
 from contactguard.config import load_params
 from contactguard.errors import DatasetError
-from contactguard.evaluation import outputs, plots
+from contactguard.evaluation import plots
 from contactguard.evaluation.evaluate import check_unseen, evaluate_model, label_quality
-from contactguard.evaluation.models import load_trained
 from contactguard.evaluation.publish import decide, numeric_metrics, register_results
 from contactguard.evaluation.report import LibraryResult, metrics_document, model_card, promotion_document
 from contactguard.evaluation.selection import choose_winner, cv_gate_failures, gate_failures, read_cv_score
-from contactguard.io import atomic_path, write_json_atomically, write_text_atomically
+from contactguard.io import atomic_path, read_json, write_json_atomically, write_text_atomically
 from contactguard.tracking import registry
 from contactguard.tracking.runs import git_commit, stage_run
 
@@ -34,12 +33,12 @@ def main() -> None:
     params = load_params()
     cfg = params.evaluate
     unseen = _read_unseen()
-    dataset = json.loads(outputs.DATASET_JSON.read_text()) if outputs.DATASET_JSON.exists() else None
+    dataset = read_json(paths.DATASET_JSON, DatasetError, "rerun 'dvc repro align'") if paths.DATASET_JSON.exists() else None
 
-    models = {lib: load_trained(paths.model_dir(lib), params.model.n_threads) for lib in params.model.libraries}
+    models = {lib: artifact.load(paths.model_dir(lib), n_threads=params.model.n_threads) for lib in params.model.libraries}
     results = []
     for lib, model in models.items():
-        ev = evaluate_model(unseen, lib, model.probabilities, model.thresholds, cfg)
+        ev = evaluate_model(unseen, lib, model.probabilities, model.required_thresholds(), cfg)
         cv = read_cv_score(paths.tune_report(lib), lib)
         results.append(
             LibraryResult(
@@ -61,14 +60,14 @@ def main() -> None:
 
     evals = [r.evaluation for r in results]
     curves = {ev.library: plots.roc_points(ev, cfg.roc_points) for ev in evals}
-    with atomic_path(outputs.FIGURES) as fig_dir:
+    with atomic_path(paths.EVALUATE_FIGURES) as fig_dir:
         fig_dir.mkdir(parents=True)
         for ev in evals:
             plots.timeline(ev, fig_dir / f"timeline_{ev.library}.png")
         plots.roc(evals, curves, fig_dir / "roc.png")
         plots.confusion(evals, cfg.sample_threshold, fig_dir / "confusion.png")
         plots.per_kind(evals, fig_dir / "per_kind.png")
-    with atomic_path(outputs.ROC) as roc_dir:
+    with atomic_path(paths.ROC) as roc_dir:
         roc_dir.mkdir(parents=True)
         for lib, pts in curves.items():
             (roc_dir / f"{lib}.json").write_text(json.dumps(pts) + "\n")
@@ -81,16 +80,16 @@ def main() -> None:
         register_results(params.mlflow, client, results, models, unseen)
         decision = decide(client, name, results, winner)
         doc = metrics_document(results, decision, labels)
-        write_json_atomically(doc, outputs.METRICS)
-        write_json_atomically(promotion_document(decision, results, cfg), outputs.PROMOTION)
+        write_json_atomically(doc, paths.METRICS)
+        write_json_atomically(promotion_document(decision, results, cfg), paths.PROMOTION)
         card_for = next(r for r in results if r.library == winner)
         write_text_atomically(
-            model_card(card_for, results, decision, cfg, unseen, dataset, labels, git_commit()), outputs.MODEL_CARD
+            model_card(card_for, results, decision, cfg, unseen, dataset, labels, git_commit()), paths.MODEL_CARD
         )
         mlflow.log_metrics({k: v for k, v in numeric_metrics(doc).items() if k.startswith(("registry.", "vision_labels."))})
         mlflow.set_tags({"winner": winner, "decision": decision.alias, "winner_version": str(decision.winner_version)})
-        mlflow.log_artifacts(str(outputs.FIGURES), "figures")
-        mlflow.log_artifacts(str(outputs.ROC), "plots/roc")
-        for path in (outputs.METRICS, outputs.PROMOTION, outputs.MODEL_CARD):
+        mlflow.log_artifacts(str(paths.EVALUATE_FIGURES), "figures")
+        mlflow.log_artifacts(str(paths.ROC), "plots/roc")
+        for path in (paths.METRICS, paths.PROMOTION, paths.MODEL_CARD):
             mlflow.log_artifact(str(path))
     print(decision.message)

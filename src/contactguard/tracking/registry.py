@@ -28,7 +28,6 @@ import json
 import re
 from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from contactguard.errors import RegistryError
@@ -37,7 +36,7 @@ if TYPE_CHECKING:  # mlflow takes seconds to import; only the functions that nee
     from mlflow import MlflowClient
     from mlflow.entities.model_registry import ModelVersion
 
-    from contactguard.evaluation.models import TrainedModel
+    from contactguard.artifact import ModelArtifact
 
 CHAMPION = "champion"
 CANDIDATE = "candidate"
@@ -156,7 +155,7 @@ class Registered:
 def register_trained(
     client: MlflowClient,
     name: str,
-    model: TrainedModel,
+    model: ModelArtifact,
     input_example: Any,
     tags: Mapping[str, Any],
 ) -> Registered:
@@ -167,9 +166,9 @@ def register_trained(
     import numpy as np
     import onnx
 
-    from contactguard.evaluation.models import sha256_of
+    from contactguard.io import sha256_bytes
 
-    sha = model.metadata.get("onnx_sha256") or sha256_of(model.onnx_path)
+    sha = model.metadata.get("onnx_sha256") or sha256_bytes(model.onnx_bytes)
     data_hash = str(model.metadata.get("data_hash", ""))
     all_tags = {"library": model.library, "onnx_sha256": sha, "data_hash": data_hash} | dict(tags)
     ensure_registered_model(client, name, description="Collision detector for a continuum manipulator from FBG strain (ONNX).")
@@ -179,7 +178,7 @@ def register_trained(
         return Registered(str(existing.version), reused=True)
     example = np.asarray(input_example, dtype=np.float32)
     info = mlflow.onnx.log_model(
-        onnx.load(str(model.onnx_path)),
+        onnx.load_from_string(model.onnx_bytes),
         name=f"collision-{model.library}",
         signature=model_signature(example, model.predict.matrix(example)),
         input_example=example,
@@ -276,67 +275,3 @@ def clear_alias(client: MlflowClient, name: str, alias: str) -> str | None:
     if held is not None:
         client.delete_registered_model_alias(name, alias)
     return held
-
-
-@dataclass(frozen=True)
-class FetchedModel:
-    """A registered model on local disk, its sha256 checked."""
-
-    uri: str
-    name: str | None
-    version: str | None
-    onnx_path: Path
-    metadata: dict[str, Any]
-    tags: dict[str, str]
-
-
-_MODELS_URI = re.compile(r"^models:/(?P<name>[^/@]+)(?:@(?P<alias>[^/]+)|/(?P<version>\d+))$")
-
-
-def fetch(model_uri: str, tracking_uri: str, dst_path: str | Path | None = None) -> FetchedModel:
-    """Download ``model_uri`` (e.g. ``models:/contactguard-collision@champion``) and
-    check model.onnx's sha256 against the version's ``onnx_sha256`` tag and the
-    metadata. Channel names, features and thresholds are in ``metadata``."""
-    import mlflow
-    from mlflow.exceptions import MlflowException
-    from mlflow.models import Model
-
-    from contactguard.evaluation.models import sha256_of
-
-    client = connect(tracking_uri)
-    name = version = None
-    tags: dict[str, str] = {}
-    m = _MODELS_URI.match(model_uri)
-    if m:
-        name = m["name"]
-        if m["alias"]:
-            version = alias_version(client, name, m["alias"])
-            if version is None:
-                raise RegistryError(
-                    f"{model_uri}: {name!r} has no alias {m['alias']!r}; 'contactguard models' lists versions, "
-                    f"'contactguard promote VERSION --alias {m['alias']}' sets it"
-                )
-        else:
-            version = m["version"]
-        tags = dict(get_version(client, name, version).tags or {})
-        model_uri = f"models:/{name}/{version}"
-    try:
-        local = Path(
-            mlflow.artifacts.download_artifacts(
-                artifact_uri=model_uri, dst_path=str(dst_path) if dst_path else None, tracking_uri=tracking_uri
-            )
-        )
-    except MlflowException as err:
-        raise RegistryError(f"{model_uri}: cannot download ({err.message.splitlines()[0]})") from None
-    mlmodel = Model.load(str(local / "MLmodel"))
-    onnx_file = (mlmodel.flavors.get("onnx") or {}).get("data", "model.onnx")
-    onnx_path = local / onnx_file
-    sha = sha256_of(onnx_path)
-    metadata = dict(mlmodel.metadata or {})
-    for source, expected in (("tag onnx_sha256", tags.get("onnx_sha256")), ("metadata onnx_sha256", metadata.get("onnx_sha256"))):
-        if expected and expected != sha:
-            raise RegistryError(
-                f"{model_uri}: model.onnx's sha256 {sha[:12]}... differs from its {source} {expected[:12]}...; "
-                "the artifact was altered, register the model again ('dvc repro evaluate')"
-            )
-    return FetchedModel(model_uri, name, version, onnx_path, metadata, tags)

@@ -9,7 +9,7 @@ from pathlib import Path
 from collections.abc import Iterator, Mapping
 from typing import Any
 
-from contactguard.config import MlflowConfig
+from contactguard.tracking.config import MlflowConfig
 
 # mlflow is imported lazily: it takes a second or two, which the CLI's --help
 # and the online runner's start should not pay.

@@ -7,7 +7,6 @@ clocks (``t_ns``) can never become features.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -15,7 +14,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from contactguard.io import sha256_file as file_sha256
+from contactguard.io import read_json, sha256_file as file_sha256
 from contactguard.errors import DatasetError
 
 NEVER_FEATURES = ("gt_contact", "t_ns", "label", "session_id", "placement_id", "material", "role")
@@ -48,12 +47,7 @@ class OfflineData:
 
 def read_spec(path: str | Path) -> dict[str, Any]:
     p = Path(path)
-    if not p.exists():
-        raise DatasetError(f"{p}: not found; run 'dvc repro align' to build the dataset")
-    try:
-        spec = json.loads(p.read_text())
-    except json.JSONDecodeError as err:
-        raise DatasetError(f"{p}: not valid JSON ({err.msg}, line {err.lineno}); rerun 'dvc repro align'") from None
+    spec = read_json(p, DatasetError, "run 'dvc repro align' to build the dataset")
     features = spec.get("feature_columns")
     if not isinstance(features, list) or not features:
         raise DatasetError(f"{p}: expected a non-empty list 'feature_columns'")

@@ -11,8 +11,6 @@ from typing import Any
 
 from contactguard.tuning.search import SearchResult
 
-TABLE_FILE = "table.md"
-
 
 def search_report(result: SearchResult, **context: Any) -> dict[str, Any]:
     """The JSON the evaluation reads: ``chosen[select_by]["mean"]`` is the CV score."""
@@ -130,23 +128,25 @@ def combined_markdown(reports: list[dict[str, Any]]) -> str:
     return "\n".join(head + [library_markdown(r) for r in reports])
 
 
-def read_reports(folder: str | Path) -> list[dict[str, Any]]:
-    """Every ``<library>.json`` in ``folder`` that is a tune report, by library name."""
+def read_reports(report_paths: Iterable[str | Path]) -> list[dict[str, Any]]:
+    """The tune reports at ``report_paths``, in that order; refuses a file that is not one."""
+    from contactguard.errors import ContactguardError
+    from contactguard.io import read_json
+
     out = []
-    for p in sorted(Path(folder).glob("*.json")):
-        data = json.loads(p.read_text())
-        if isinstance(data, dict) and {"library", "chosen", "table"} <= data.keys():
-            out.append(data)
+    for p in report_paths:
+        data = read_json(p, ContactguardError, "rerun 'dvc repro tune'")
+        if not (isinstance(data, dict) and {"library", "chosen", "table"} <= data.keys()):
+            raise ContactguardError(f"{p}: not a tune report (expected 'library', 'chosen' and 'table'); rerun 'dvc repro tune'")
+        out.append(data)
     return out
 
 
-def write_combined_table(folder: str | Path, target: str | Path | None = None) -> Path | None:
-    """Write the table of all libraries tuned so far (``reports/tune/table.md``)."""
+def write_combined_table(report_paths: Iterable[str | Path], target: str | Path) -> Path:
+    """Write the table of the libraries whose tune reports are at ``report_paths``
+    (``reports/tune/table.md``)."""
     from contactguard.io import write_text_atomically
 
-    reports = read_reports(folder)
-    if not reports:
-        return None
-    return write_text_atomically(combined_markdown(reports), target or Path(folder) / TABLE_FILE)
+    return write_text_atomically(combined_markdown(read_reports(report_paths)), target)
 
 

@@ -98,6 +98,18 @@ class Lightgbm(BoosterLearner):
                 lines[i] = "threshold=" + " ".join(repr(floor_to_float32(float(v))) for v in values if v)
         return lgb.Booster(model_str="\n".join(lines))
 
+    def log_mlflow(self, model_dir: Path, X_example: np.ndarray) -> None:
+        import mlflow
+        from mlflow.models import infer_signature
+
+        mlflow.lightgbm.log_model(
+            self.native_model,
+            name="model",
+            signature=infer_signature(X_example, self.predict_proba(X_example)),
+            input_example=X_example,
+            pip_requirements=[f"lightgbm=={__import__('lightgbm').__version__}"],
+        )
+
     def _to_onnx(self, n_features: int) -> Any:
         import onnxmltools
         from onnxmltools.convert.common.data_types import FloatTensorType

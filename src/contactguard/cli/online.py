@@ -8,6 +8,7 @@ from typing import Annotated, Any
 
 import typer
 
+from contactguard.config import with_overrides
 from contactguard.errors import ContactguardError
 
 
@@ -26,32 +27,11 @@ def _settings() -> tuple[Any, str | None]:
     return RunnerConfig(model_uri="models:/contactguard-collision@champion"), os.environ.get("MLFLOW_TRACKING_URI") or "sqlite:///mlflow.db"
 
 
-def _with(cfg: Any, **changes: Any) -> Any:
-    """``cfg`` with the options given on the command line (None = keep), validated."""
-    from contactguard.config import _format_error
-    from contactguard.errors import ConfigError
-    from pydantic import ValidationError
-
-    data = cfg.model_dump()
-    for dotted, value in changes.items():
-        if value is None:
-            continue
-        node = data
-        *parents, leaf = dotted.split(".")
-        for k in parents:
-            node = node[k]
-        node[leaf] = value
-    try:
-        return type(cfg).model_validate(data)
-    except ValidationError as err:
-        raise ConfigError(_format_error(err, "command line").replace("fix it in conf/ and run 'contactguard config compose'", "fix the option")) from None
-
-
 def _load(cfg: Any, tracking_uri: str | None) -> tuple[Any, Any, list[str]]:
-    from contactguard.online.model import load_model
+    from contactguard import artifact
     from contactguard.online.runner import build_detector
 
-    model = load_model(cfg.model_uri, tracking_uri)
+    model = artifact.load(cfg.model_uri, tracking_uri)
     detector, notes = build_detector(model, cfg)
     return model, detector, notes
 
@@ -81,9 +61,10 @@ def register(app: typer.Typer) -> None:
 
         console = Console(stderr=True, soft_wrap=True)
         cfg, tracking_uri = _settings()
-        cfg = _with(
-            cfg, model_uri=model, predictor=predictor,
-            **{
+        cfg = with_overrides(
+            cfg,
+            {
+                "model_uri": model, "predictor": predictor,
                 "stream.kind": "replay" if replay is not None and source is None else source,
                 "stream.host": host, "stream.port": port,
                 "stream.replay_path": str(replay) if replay is not None else None,
@@ -144,7 +125,7 @@ def register(app: typer.Typer) -> None:
         from contactguard.online.sources import read_recording
 
         cfg, tracking_uri = _settings()
-        cfg = _with(cfg, model_uri=model)
+        cfg = with_overrides(cfg, {"model_uri": model})
         mdl, detector, _ = _load(cfg, tracking_uri)
         rec = read_recording(session, cfg.stream.channel_names)
         check_layout(mdl, rec.meta.channel_names, f"session {session}")
@@ -163,6 +144,6 @@ def register(app: typer.Typer) -> None:
         from contactguard.online.demo import run_demo
 
         cfg, tracking_uri = _settings()
-        cfg = _with(cfg, model_uri=model, demo_dir=str(out_dir) if out_dir else None)
+        cfg = with_overrides(cfg, {"model_uri": model, "demo_dir": str(out_dir) if out_dir else None})
         wav, png, summary = run_demo(cfg, tracking_uri, session_id)
         typer.echo(f"wrote {wav} and {png}: {summary}")

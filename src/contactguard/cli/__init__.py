@@ -1,4 +1,11 @@
-"""The ``contactguard`` command."""
+"""The ``contactguard`` command: one module per command group.
+
+``stage`` runs a DVC stage (``contactguard.stages``), ``config`` composes and
+checks ``params.yaml``; :mod:`.simulate`, :mod:`.online` (run, sonify, demo),
+:mod:`.summary` and :mod:`.registry` (models, promote) add theirs. Options
+given on the command line go through :func:`contactguard.config.with_overrides`;
+every user error is printed as one line by :func:`main`.
+"""
 
 from __future__ import annotations
 
@@ -20,13 +27,6 @@ app = typer.Typer(
 config_app = typer.Typer(help="The Hydra configuration in conf/ and its composition params.yaml.", no_args_is_help=True)
 app.add_typer(config_app, name="config")
 
-# Packages that add their own commands: each module has ``register(app)``.
-COMMAND_MODULES = (
-    "contactguard.rig.commands",
-    "contactguard.online.commands",
-    "contactguard.evaluation.commands",
-    "contactguard.tracking.commands",
-)
 
 
 @app.command("stage")
@@ -69,25 +69,22 @@ def config_check() -> None:
     typer.echo("params.yaml matches conf/")
 
 
-def _register_commands() -> None:
-    for modname in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(modname)
-        except ModuleNotFoundError as err:
-            if err.name == modname:
-                continue
-            raise
-        module.register(app)
+from contactguard.cli import online, registry, simulate, summary  # noqa: E402 (they register on app)
+
+for _group in (simulate, online, summary, registry):
+    _group.register(app)
 
 
-_register_commands()
+def format_user_error(err: ContactguardError) -> str:
+    """How the command line shows a user's error: one line, no traceback."""
+    return f"error: {err}"
 
 
 def main() -> None:
     try:
         app(standalone_mode=False)
     except ContactguardError as err:
-        typer.echo(f"error: {err}", err=True)
+        typer.echo(format_user_error(err), err=True)
         sys.exit(2)
     except (typer.Exit, SystemExit) as exc:
         code = getattr(exc, "exit_code", getattr(exc, "code", 0))

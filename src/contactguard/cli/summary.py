@@ -2,22 +2,19 @@
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
 
+from contactguard import paths
 from contactguard.errors import ContactguardError
-from contactguard.evaluation import outputs
+from contactguard.io import read_json
 
 
 def _read_json(path: Path) -> dict[str, Any]:
-    try:
-        data = json.loads(path.read_text())
-    except json.JSONDecodeError as err:
-        raise ContactguardError(f"{path}: not valid JSON ({err.msg}); rerun 'dvc repro evaluate'") from None
+    data = read_json(path, ContactguardError, "rerun 'dvc repro evaluate'")
     if not isinstance(data, dict):
         raise ContactguardError(f"{path}: expected a JSON object; rerun 'dvc repro evaluate'")
     return data
@@ -80,7 +77,7 @@ def libraries(metrics: dict[str, Any]) -> dict[str, dict[str, Any]]:
 def register(app: typer.Typer) -> None:
     @app.command("summary")
     def summary(
-        metrics_path: Annotated[Path, typer.Option("--metrics", help="the evaluate stage's metrics")] = outputs.METRICS,
+        metrics_path: Annotated[Path, typer.Option("--metrics", help="the evaluate stage's metrics")] = paths.METRICS,
     ) -> None:
         """Per-library results of the last evaluation and which version is champion."""
         from rich.console import Console
@@ -90,7 +87,7 @@ def register(app: typer.Typer) -> None:
                 f"{metrics_path} not found: the pipeline has not been run yet; run 'make run' (or 'dvc repro')"
             )
         metrics = _read_json(metrics_path)
-        promotion_path = metrics_path.parent / outputs.PROMOTION.name
+        promotion_path = metrics_path.parent / paths.PROMOTION.name
         promotion = _read_json(promotion_path) if promotion_path.exists() else None
         if not libraries(metrics):
             raise ContactguardError(f"{metrics_path}: holds no library results; rerun 'dvc repro evaluate'")

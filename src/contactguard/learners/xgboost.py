@@ -78,6 +78,19 @@ class Xgboost(BoosterLearner):
         model.set_param({"nthread": self.n_threads})
         super()._set_native(model, n_features)
 
+    def log_mlflow(self, model_dir: Path, X_example: np.ndarray) -> None:
+        import mlflow
+        from mlflow.models import infer_signature
+
+        mlflow.xgboost.log_model(
+            self.native_model,
+            name="model",
+            model_format="ubj",
+            signature=infer_signature(X_example, self.predict_proba(X_example)),
+            input_example=X_example,
+            pip_requirements=[f"xgboost=={__import__('xgboost').__version__}"],
+        )
+
     def _to_onnx(self, n_features: int) -> Any:
         import onnxmltools
         from onnxmltools.convert.common.data_types import FloatTensorType

@@ -24,24 +24,13 @@ def register(app: typer.Typer) -> None:
         params_file: Annotated[Path, typer.Option("--params", help="params file to read sim from")] = paths.PARAMS,
     ) -> None:
         """Simulate the rig's sessions (the simulate stage's data, without MLflow or DVC)."""
-        from contactguard.config import load_params
+        from contactguard.config import load_params, with_overrides
         from contactguard.io import atomic_path
-        from contactguard.rig.config import SimConfig
         from contactguard.rig.simulator import generate
 
         if fmt not in ("mcap", "csv"):
             raise ConfigError(f"--format {fmt!r}: expected 'mcap' or 'csv'")
-        cfg = load_params(params_file).sim
-        changes: dict[str, int] = {}
-        if placements is not None:
-            changes["placements"] = placements
-        if seed is not None:
-            changes["seed"] = seed
-        if changes:
-            try:
-                cfg = SimConfig.model_validate(cfg.model_dump() | changes)
-            except ValueError as err:
-                raise ConfigError(f"--placements/--seed: {str(err).splitlines()[-1].strip()}") from None
+        cfg = with_overrides(load_params(params_file).sim, {"placements": placements, "seed": seed}, "--placements/--seed")
         fmt_: Literal["mcap", "csv"] = "csv" if fmt == "csv" else "mcap"
         with atomic_path(out) as staged:
             staged.mkdir()

@@ -1,0 +1,175 @@
+"""The train stage's body: fit the chosen configuration on all offline data and
+write ``models/<library>/`` (docs/architecture.md).
+
+The folder holds the native model (sklearn via skops, XGBoost UBJ, LightGBM
+text), ``model.onnx`` (float32 "input" [N, F] -> "probabilities" [N, 2]) whose
+probabilities match the native model's within 1e-5 on the offline data (else
+training fails, naming the library), and ``metadata.json`` with the hysteresis
+thresholds chosen from out-of-fold (grouped) probabilities of the chosen
+configuration.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from contactguard import paths
+from contactguard.artifact import ONNX_FILE, METADATA_FILE, ModelMetadata, read_metadata, write_model
+from contactguard.decision import choose_thresholds
+from contactguard.errors import ModelError
+from contactguard.evaluation.evaluate import out_of_fold_metrics
+from contactguard.learners import build, get_learner
+from contactguard.learners.base import Knobs, Learner
+from contactguard.learners.onnx_export import PARITY_ATOL, check_parity, onnx_proba
+from contactguard.training.params import StageParams, check_library
+from contactguard.training.search import read_tune_report
+from contactguard.tuning.cv import grouped
+from contactguard.tuning.data import OfflineData, sample_rows
+
+OOF_LOGGED = ("balanced_accuracy", "false_alarms_per_min", "missed_share", "latency_median_ms", "latency_p95_ms")
+
+
+def out_of_fold_proba(library: str, knobs: Knobs, data: OfflineData, params: StageParams) -> np.ndarray:
+    """Probabilities of each row of ``data`` from a model that did not see its placement."""
+    folds = grouped(data.groups, params.cv)
+    p = np.full(len(data.y), np.nan)
+    for tr, te in folds.splits:
+        learner = build(library, knobs, seed=params.seed, n_threads=params.model.n_threads)
+        p[te] = learner.fit(data.X[tr], data.y[tr]).predict_proba(data.X[te])
+    return p
+
+
+def fit_model(params: StageParams, library: str, data: OfflineData, report: dict[str, Any], target: Path) -> tuple[Learner, dict[str, Any]]:
+    """Fit, export, check and write the model folder at ``target``; return the learner and metadata."""
+    knobs = Knobs.from_dict(report["chosen"]["params"])
+    oof = data.subset(sample_rows(len(data.y), params.model.oof_max_rows, params.seed))
+    p_oof = out_of_fold_proba(library, knobs, oof, params)
+    m = params.model
+    thresholds = choose_thresholds(
+        oof.y, p_oof, gap=m.threshold_gap, prefer_on=m.threshold_prefer_on, j_tolerance=m.threshold_j_tolerance
+    )
+    oof_accuracy = float(np.mean((p_oof >= 0.5) == oof.y))
+    # the gates' figures (events need every sample of a session in time order)
+    whole = len(oof.y) == len(data.y) and oof.sessions is not None and oof.t_ns is not None
+    oof_metrics = (
+        out_of_fold_metrics(oof.sessions, oof.t_ns, oof.y, p_oof, thresholds, params.evaluate) if whole else None
+    )
+
+    learner = build(library, knobs, seed=params.seed, n_threads=params.model.n_threads)
+    t0 = time.perf_counter()
+    learner.fit(data.X, data.y)
+    fit_time = time.perf_counter() - t0
+
+    onnx_model = learner.to_onnx()
+    native_p = learner.predict_proba(data.X)
+    max_diff = check_parity(library, native_p, onnx_proba(onnx_model, data.X))
+
+    select_by = report.get("select_by", params.cv.select_by)
+    metadata = ModelMetadata(
+        library=library,
+        feature_columns=data.feature_columns,
+        channel_names=list(data.spec.get("channel_names", [])),
+        features=data.spec.get("features"),
+        params=knobs.to_dict(),
+        native_params=learner.native_params(data.X.shape[1]),
+        seed=params.seed,
+        data_hash=data.data_hash,
+        n_train=int(len(data.y)),
+        fit_time_s=fit_time,
+        onnx_file=ONNX_FILE,
+        onnx_max_abs_diff=max_diff,
+        onnx_parity_atol=PARITY_ATOL,
+        thresholds=thresholds.to_dict(),
+        cv={
+            "select_by": select_by,
+            "score": report["chosen"][select_by]["mean"],
+            "grouped": {k: report["chosen"]["grouped"][k] for k in ("mean", "std")},
+            "kfold": {k: report["chosen"]["kfold"][k] for k in ("mean", "std")},
+            "oof_grouped_accuracy": oof_accuracy,
+            "oof_rows": int(len(oof.y)),
+            # null when model.oof_max_rows subsamples (no whole sessions to cut events from)
+            "out_of_fold": oof_metrics,
+        },
+    )
+    written = write_model(target, onnx_model.SerializeToString(), metadata, native=learner.save)
+    return learner, written.to_dict()
+
+
+def train(params: StageParams, library: str, data: OfflineData, log_mlflow: bool = True, report_path: Path | None = None) -> dict[str, Any]:
+    """Train ``library`` with its tuned configuration into ``models/<library>/``; return the metadata."""
+    check_library(params, library)
+    report = read_tune_report(library, report_path)
+    target = paths.model_dir(library)
+    if not log_mlflow:
+        return fit_model(params, library, data, report, target)[1]
+
+    import mlflow
+
+    from contactguard.tracking.runs import stage_run
+
+    with stage_run(
+        params.mlflow,
+        "train",
+        params={"library": library, "seed": params.seed, "n_threads": params.model.n_threads, **report["chosen"]["params"]},
+        run_name=f"train-{library}",
+        tags={"library": library},
+    ):
+        learner, metadata = fit_model(params, library, data, report, target)
+        mlflow.log_params({f"native.{k}": v for k, v in metadata["native_params"].items()})
+        oof = metadata["cv"]["out_of_fold"] or {}
+        mlflow.log_metrics(
+            {f"oof_{k}": v for k, v in oof.items() if k in OOF_LOGGED}
+            | {
+                "fit_time_s": metadata["fit_time_s"],
+                "cv_score": metadata["cv"]["score"],
+                "oof_grouped_accuracy": metadata["cv"]["oof_grouped_accuracy"],
+                "onnx_max_abs_diff": metadata["onnx_max_abs_diff"],
+                "threshold_on": metadata["thresholds"]["on"],
+                "threshold_off": metadata["thresholds"]["off"],
+            }
+        )
+        mlflow.set_tags({"data_hash": metadata["data_hash"], "onnx_sha256": metadata["onnx_sha256"]})
+        learner.log_mlflow(target, data.X[:5])
+        for name in (METADATA_FILE, metadata["native_file"], ONNX_FILE):
+            mlflow.log_artifact(str(target / name), artifact_path="model_dir")
+    return metadata
+
+
+class NativeModel:
+    """A trained model folder read back through its native file (not ONNX)."""
+
+    def __init__(self, learner: Learner, metadata: ModelMetadata, model_dir: Path) -> None:
+        self.learner = learner
+        self.metadata = metadata
+        self.model_dir = model_dir
+
+    @property
+    def library(self) -> str:
+        return self.metadata.library
+
+    def predict_proba(self, X: np.ndarray) -> np.ndarray:
+        """Collision probability, float64 shape (n,), for features (n, F) in
+        ``metadata.feature_columns`` order."""
+        return self.learner.predict_proba(X)
+
+    def __repr__(self) -> str:
+        return f"NativeModel({self.library!r}, {self.model_dir})"
+
+
+def load_native(model_dir: str | Path, n_threads: int = 1) -> NativeModel:
+    """The native model of ``models/<library>/`` (to compare with its ONNX export)."""
+    d = Path(model_dir)
+    meta = read_metadata(d)
+    if not meta.native_file:
+        raise ModelError(f"{d / METADATA_FILE}: names no native_file; retrain the model")
+    learner = get_learner(meta.library).load(d / meta.native_file, knobs=Knobs.from_dict(meta.params), n_threads=n_threads)
+    if learner.n_features != len(meta.feature_columns):
+        raise ModelError(
+            f"{d}: the native model takes {learner.n_features} features but metadata.json lists "
+            f"{len(meta.feature_columns)}; retrain the model"
+        )
+    return NativeModel(learner, meta, d)
