@@ -102,16 +102,13 @@ stages:
       - src/contactguard/learners/onnx_export.py
       - src/contactguard/online/config.py
       - src/contactguard/recordings/config.py
+      - src/contactguard/recordings/sessions_table.py
       - src/contactguard/rig/config.py
       - src/contactguard/stages/label.py
       - src/contactguard/tracking/config.py
       - src/contactguard/tracking/runs.py
       - src/contactguard/tuning/config.py
-      - src/contactguard/vision/config.py
-      - src/contactguard/vision/figure.py
-      - src/contactguard/vision/labels.py
-      - src/contactguard/vision/quality.py
-      - src/contactguard/vision/segment.py
+      - src/contactguard/vision
     params:
       - vision
     outs:
@@ -144,6 +141,7 @@ stages:
       - src/contactguard/learners/onnx_export.py
       - src/contactguard/online/config.py
       - src/contactguard/recordings/config.py
+      - src/contactguard/recordings/sessions_table.py
       - src/contactguard/rig/config.py
       - src/contactguard/stages/align.py
       - src/contactguard/tracking/config.py
@@ -185,13 +183,7 @@ stages:
       - src/contactguard/tracking/config.py
       - src/contactguard/tracking/runs.py
       - src/contactguard/training
-      - src/contactguard/tuning/backends.py
-      - src/contactguard/tuning/config.py
-      - src/contactguard/tuning/curves.py
-      - src/contactguard/tuning/cv.py
-      - src/contactguard/tuning/data.py
-      - src/contactguard/tuning/report.py
-      - src/contactguard/tuning/search.py
+      - src/contactguard/tuning
       - src/contactguard/vision/config.py
     params:
       - seed
@@ -275,13 +267,7 @@ stages:
       - src/contactguard/tracking/config.py
       - src/contactguard/tracking/runs.py
       - src/contactguard/training
-      - src/contactguard/tuning/backends.py
-      - src/contactguard/tuning/config.py
-      - src/contactguard/tuning/curves.py
-      - src/contactguard/tuning/cv.py
-      - src/contactguard/tuning/data.py
-      - src/contactguard/tuning/report.py
-      - src/contactguard/tuning/search.py
+      - src/contactguard/tuning
       - src/contactguard/vision/config.py
     params:
       - seed

@@ -29,7 +29,7 @@ import pandas as pd
 from contactguard import paths
 from contactguard.config import load_params
 from contactguard.decision import Thresholds, apply_hysteresis
-from contactguard.evaluation.models import load_trained
+from contactguard import artifact
 from contactguard.io import write_json_atomically
 from contactguard.rig.scenarios import build_rig, plan_sessions, touch_side, touches_with_bends
 
@@ -52,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
     rig = build_rig(cfg)
     unseen = pd.read_parquet(paths.UNSEEN)
     truth = pd.read_parquet(paths.INTERIM / "ground_truth.parquet")
-    models = {lib: load_trained(paths.model_dir(lib), params.model.n_threads) for lib in params.model.libraries}
+    models = {lib: artifact.load(paths.model_dir(lib), n_threads=params.model.n_threads) for lib in params.model.libraries}
     tol_ns = int(params.evaluate.events.match_tolerance_s * 1e9)
     rows = []
     for plan in plan_sessions(cfg, rig):
@@ -65,7 +65,7 @@ def main(argv: list[str] | None = None) -> int:
         t = table.t_ns.to_numpy(np.int64)
         t0 = int(gt.t_ns.iloc[0])  # the session's first sample is its t = 0
         probs = {lib: m.probabilities(table) for lib, m in models.items()}
-        decisions = {lib: apply_hysteresis(probs[lib], t, thresholds(m.thresholds, args.on)) for lib, m in models.items()}
+        decisions = {lib: apply_hysteresis(probs[lib], t, thresholds(m.required_thresholds(), args.on)) for lib, m in models.items()}
         for touch, bend in touches_with_bends(plan):
             lo, hi = t0 + int(touch.t_start_s * 1e9), t0 + int(touch.t_end_s * 1e9)
             if hi > t[-1]:

@@ -17,6 +17,7 @@ import os
 import platform
 import shutil
 import tempfile
+import sys
 import time
 from pathlib import Path
 
@@ -25,7 +26,10 @@ from contactguard.io import write_json_atomically
 from contactguard.recordings import csv_io, mcap_io
 from contactguard.recordings.config import SourceConfig
 from contactguard.recordings.ingest import ingest
-from contactguard.recordings.synthetic import synthetic_session
+
+# the synthetic generators live with the tests (tests/support), not in the package
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from support.recordings import synthetic_session  # noqa: E402
 
 
 def folder_bytes(folder: Path) -> int:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import platform
+import sys
 import time
 from pathlib import Path
 
@@ -22,6 +23,9 @@ from contactguard.config import load_params
 from contactguard.io import write_json_atomically
 from contactguard.vision.segment import Segmenter, decode_grey
 
+# the synthetic generators live with the tests (tests/support), not in the package
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
 
 def _frames(n: int) -> tuple[list[bytes], str]:
     if paths.FRAMES.exists():
@@ -30,7 +34,7 @@ def _frames(n: int) -> tuple[list[bytes], str]:
         table = pq.ParquetFile(paths.FRAMES).iter_batches(batch_size=n, columns=["data"])
         data = next(table).column("data").to_pylist()
         return [bytes(d) for d in data], str(paths.FRAMES)
-    from contactguard.vision import synthetic as sy
+    from support import vision as sy
 
     scene = sy.Scene(obstacles=(sy.Oval(228, 128, 22, 15, 30), sy.Oval(95, 120, 24, 18, 0)))
     rng = np.random.default_rng(0)

@@ -28,12 +28,15 @@ import numpy as np
 from contactguard import paths
 from contactguard.io import write_json_atomically
 
+# the synthetic generators live with the tests (tests/support), not in the package
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
 
 def _train(tmp: Path) -> tuple[Any, bytes, np.ndarray, np.ndarray, list[str]]:
     from skl2onnx import to_onnx
     from sklearn.ensemble import GradientBoostingClassifier
 
-    from contactguard.recordings.synthetic import synthetic_session
+    from support.recordings import synthetic_session
 
     sessions = [synthetic_session(f"b{k}", duration_s=20.0, camera_rate_hz=None, seed=k) for k in range(3)]
     channels = sessions[0].meta.channel_names

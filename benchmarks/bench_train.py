@@ -47,6 +47,9 @@ from contactguard.tuning.data import OfflineData, from_frame, load_offline
 from contactguard.tuning.backends import DaskExecutor
 from contactguard.tuning.search import LocalExecutor, choose, evaluate, stage2_configs
 
+# the synthetic generators live with the tests (tests/support), not in the package
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
 PAPER_GRID = Stage2Grid(learning_rate=[0.2, 0.6, 1.0], max_features=["all", "log2"], subsample=[1.0, 0.2])
 PAPER_ROWS = 57000  # the paper's offline dataset
 GOAL_SPEEDUP = 40.0
@@ -60,12 +63,12 @@ def load_data(kind: str, rows: int, seed: int) -> tuple[OfflineData, dict[str, A
         data = load_offline(paths.OFFLINE)
         features = {"features": data.spec.get("features"), "feature_columns": data.feature_columns}
         return data, {"kind": "offline", "path": str(paths.OFFLINE), "data_hash": data.data_hash, **features}
-    from contactguard.tuning.synthetic import make_offline
+    from support.tuning import make_offline
 
     placements = 5
     df, spec = make_offline(n_placements=placements, duration_s=rows / placements / 100.0, seed=seed)
     data = from_frame(df, spec, "synthetic")
-    return data, {"kind": "synthetic", "generator": "contactguard.tuning.synthetic.make_offline", "placements": placements, "seed": seed}
+    return data, {"kind": "synthetic", "generator": "tests/support/tuning.py make_offline", "placements": placements, "seed": seed}
 
 
 def run_grid(library: str, data: OfflineData, folds: dict[str, Any], configs: list[Any], workers: int, n_threads: int, seed: int) -> tuple[list[Any], float]:

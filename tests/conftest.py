@@ -6,6 +6,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+# the tune/train fixtures are shared by tests/tuning and tests/stages
+pytest_plugins = ("support.fixtures",)
 
 
 @pytest.fixture()

@@ -184,7 +184,7 @@ def test_bad_input_is_refused_with_the_reason() -> None:
 def free_sessions():  # type: ignore[no-untyped-def]
     """Two short synthetic sessions with nothing to hit, and their labels."""
     from contactguard.config import load_params
-    from contactguard.vision import synthetic as sy
+    from support import vision as sy
     from contactguard.vision.labels import label_frames
 
     params = load_params(Path(__file__).resolve().parents[2] / "params.yaml")

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from contactguard.tuning.synthetic import make_offline
+from support.tuning import make_offline
 
 
 @pytest.fixture(scope="session")

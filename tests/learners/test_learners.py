@@ -182,7 +182,7 @@ def test_many_fast_rounds_on_nearly_separable_data_do_not_diverge(library: str) 
     with its default l2_regularization=0 gave 88 % held-out accuracy here,
     98 % with 1)."""
     from contactguard.tuning.data import from_frame
-    from contactguard.tuning.synthetic import make_offline
+    from support.tuning import make_offline
 
     data = from_frame(*make_offline(n_placements=4, duration_s=20.0, seed=3))
     X, y = data.X, data.y

@@ -18,7 +18,7 @@ import pytest
 from contactguard.artifact import ModelMetadata, write_model
 from contactguard.dataset.features import feature_names, make_transform
 from contactguard.recordings.session import Session
-from contactguard.recordings.synthetic import synthetic_session
+from support.recordings import synthetic_session
 
 SPEC = {"raw": True, "differential": True, "bending": False, "fibre_angles_deg": []}
 THRESHOLDS = {"on": 0.6, "off": 0.4, "min_hold_s": 0.05}

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from contactguard.recordings.session import Session
-from contactguard.recordings.synthetic import synthetic_session
+from support.recordings import synthetic_session
 
 
 @pytest.fixture(scope="session")

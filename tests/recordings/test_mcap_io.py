@@ -16,7 +16,7 @@ from contactguard.recordings import mcap_io
 from contactguard.recordings.config import TopicsConfig
 from contactguard.recordings.reading import ReadOptions
 from contactguard.recordings.session import Session
-from contactguard.recordings.synthetic import synthetic_session
+from support.recordings import synthetic_session
 
 T0 = 1_700_000_000_000_000_000
 FLOAT64_MULTIARRAY = """std_msgs/MultiArrayLayout layout

@@ -13,11 +13,18 @@ import yaml
 from contactguard.config import load_params
 from contactguard.rig.config import SimConfig
 from contactguard.rig.scenarios import Rig, _centre, build_rig, plan_sessions, touch_side, touches_with_bends
-from contactguard.rig.simulator import generate, simulate_all, simulate_session
+from contactguard.recordings.session import Session
+from contactguard.rig.simulator import generate, simulate_session
 
 from .conftest import tiny_config
 
 ROOT = Path(__file__).resolve().parents[2]
+
+
+def simulate_all(cfg: SimConfig) -> list[Session]:
+    """Every session of ``cfg`` in memory, in one process."""
+    rig = build_rig(cfg)
+    return [simulate_session(p, cfg, rig, i)[0] for i, p in enumerate(plan_sessions(cfg, rig))]
 
 
 def test_the_same_seed_gives_identical_tables(cfg: SimConfig) -> None:

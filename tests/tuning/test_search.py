@@ -11,7 +11,7 @@ from contactguard.tuning.backends import executor
 from contactguard.tuning.cv import make_folds
 from contactguard.tuning.search import ConfigResult, CvScores, LocalExecutor, choose, two_stage_search
 
-from tuning_support import stage_params
+from support.params import stage_params
 
 
 def _result(mean: float, std: float, fit: float = 1.0, lr: float = 0.1) -> ConfigResult:

@@ -11,7 +11,7 @@ import pytest
 
 from contactguard.config import load_params
 from contactguard.errors import RecordingError
-from contactguard.vision import synthetic as sy
+from support import vision as sy
 from contactguard.vision.labels import LABEL_COLUMNS, label_frames
 from contactguard.vision.quality import measure, scene_times_ns
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from contactguard.config import load_params
-from contactguard.vision import synthetic as sy
+from support import vision as sy
 from contactguard.vision.config import VisionConfig
 from contactguard.vision.segment import Segmenter
 

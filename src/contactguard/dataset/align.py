@@ -23,6 +23,7 @@ from contactguard.dataset.config import AlignConfig, FeatureSpec
 from contactguard.dataset.features import feature_names, make_transform
 from contactguard.dataset.offset import ClockEstimate, estimate_clock, fbg_bending_signal, image_signal
 from contactguard.errors import DatasetError
+from contactguard.recordings.sessions_table import camera_clock
 
 ID_COLUMNS = ("session_id", "placement_id", "material", "role", "t_ns")
 LABEL_NEEDED = ("session_id", "frame_index", "t_ns", "collision", "valid", "cm_cx_px", "cm_cy_px")
@@ -58,18 +59,6 @@ def channel_layout(sessions: pd.DataFrame, source: str = "sessions") -> list[str
         other = next(s for s, v in layouts.items() if v != layouts[first])
         raise DatasetError(f"{source}: session {other} has channels {layouts[other]}, session {first} has {layouts[first]}; all sessions must share one layout")
     return list(distinct.pop())
-
-
-def true_clock(meta_json: Any) -> dict[str, float] | None:
-    """The simulator's camera clock, for measurement only (None for real recordings)."""
-    try:
-        extra = json.loads(meta_json).get("extra", {}) if isinstance(meta_json, str) else {}
-    except (json.JSONDecodeError, AttributeError):
-        return None
-    clock = extra.get("camera_clock") if isinstance(extra, dict) else None
-    if isinstance(clock, dict) and "offset_ns" in clock:
-        return {"offset_ns": float(clock["offset_ns"]), "drift_ppm": float(clock.get("drift_ppm", 0.0))}
-    return None
 
 
 def align_session(
@@ -132,7 +121,7 @@ def align_session(
         "offset_correlation": clock.correlation,
         "drift_windows_used": clock.windows_used,
     }
-    truth = true_clock(session.get("meta_json"))
+    truth = camera_clock(session.get("meta_json"))  # the simulator's, for measurement only
     if truth is not None:
         report["offset_true_ns"] = truth["offset_ns"]
         report["drift_true_ppm"] = truth["drift_ppm"]

@@ -10,6 +10,7 @@ import numpy as np
 from contactguard import paths
 from contactguard.errors import DatasetError
 from contactguard.io import atomic_path
+from contactguard.recordings.sessions_table import read_sessions
 from contactguard import artifact
 from contactguard.online.model import check_layout
 from contactguard.online.runner import build_detector, replay_trace
@@ -19,11 +20,7 @@ from contactguard.online.sources import read_recording
 
 def pick_unseen(session_id: str | None, sessions_path: Path = paths.SESSIONS) -> dict[str, Any]:
     """The manifest row of ``session_id``, or of the first unseen session."""
-    import pandas as pd
-
-    if not sessions_path.exists():
-        raise DatasetError(f"{sessions_path}: not found; run the pipeline first (dvc repro) so there are sessions to replay")
-    sessions = pd.read_parquet(sessions_path)
+    sessions = read_sessions(sessions_path, "run the pipeline first (dvc repro) so there are sessions to replay", DatasetError)
     if session_id is not None:
         rows = sessions[sessions["session_id"] == session_id]
         if rows.empty:

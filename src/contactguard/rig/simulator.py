@@ -414,9 +414,3 @@ def summarise(results: list[dict[str, Any]], wall_s: float, workers: int, fmt: s
                    if any(r["role"] == "unseen" and r["material"] == m for r in results)},
         "sessions": results,
     }
-
-
-def simulate_all(cfg: SimConfig) -> list[Session]:
-    """Every session of ``cfg`` in memory, in one process (tests, notebooks)."""
-    rig = build_rig(cfg)
-    return [simulate_session(p, cfg, rig, i)[0] for i, p in enumerate(plan_sessions(cfg, rig))]

@@ -19,6 +19,7 @@ from contactguard import paths
 from contactguard.config import load_params
 from contactguard.errors import DatasetError, RecordingError
 from contactguard.io import atomic_path, write_json_atomically
+from contactguard.recordings.sessions_table import read_sessions
 
 
 def _read(path: Path, what: str, columns: list[str] | None = None, required: bool = True) -> pd.DataFrame | None:
@@ -36,11 +37,11 @@ def run(params: Any, *, progress: bool | None = None, log_mlflow: bool = True) -
     from contactguard.dataset.align import build_dataset
 
     cfg = params.align
-    sessions = _read(paths.SESSIONS, "ingest")
+    sessions = read_sessions(paths.SESSIONS)
     fbg = _read(paths.FBG, "ingest")
     labels = _read(paths.LABELS, "label")
     gt = _read(paths.GROUND_TRUTH, "ingest", ["session_id", "t_ns", "contact"], required=False)
-    assert sessions is not None and fbg is not None and labels is not None
+    assert fbg is not None and labels is not None
     offline, unseen, meta, report = build_dataset(sessions, fbg, labels, gt, cfg, progress=progress)
 
     # the folder is one DVC output: write it whole, then swap it in

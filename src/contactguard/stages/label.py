@@ -16,6 +16,7 @@ from contactguard import paths
 from contactguard.config import load_params
 from contactguard.errors import RecordingError
 from contactguard.io import write_json_atomically, write_table_atomically
+from contactguard.recordings.sessions_table import read_sessions
 
 FIGURE = paths.FIGURES / "labels.png"
 
@@ -39,9 +40,7 @@ def run(params: Any, *, progress: bool | None = None, log_mlflow: bool = True) -
 
     cfg = params.vision
     cv2.setNumThreads(1)  # one core, as the throughput figure claims
-    sessions = read_optional_table(paths.SESSIONS)
-    if sessions is None:
-        raise RecordingError(f"{paths.SESSIONS}: not found; run 'contactguard stage ingest' first")
+    sessions = read_sessions(paths.SESSIONS)
     total, batches = iter_frame_batches(paths.FRAMES)
     t0 = time.perf_counter()
     labels = label_frames(batches, cfg, total=total, progress=progress, source=str(paths.FRAMES))

@@ -143,7 +143,9 @@ def set_version_tags(client: MlflowClient, name: str, version: str, tags: Mappin
 def model_signature(example: Any, probabilities: Any) -> Any:
     from mlflow.models import infer_signature
 
-    return infer_signature(example, {"probabilities": probabilities})
+    from contactguard.artifact import PROBABILITIES
+
+    return infer_signature(example, {PROBABILITIES: probabilities})
 
 
 @dataclass(frozen=True)

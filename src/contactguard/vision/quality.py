@@ -8,32 +8,17 @@ the camera clock's truth, and it only measures: no label depends on it.
 
 from __future__ import annotations
 
-import json
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
+from contactguard.recordings.sessions_table import camera_clocks
+
 # a ground-truth row counts for a frame when it lies this close (in FBG periods)
 _GT_MATCH_PERIODS = 0.75
 # label transitions farther than this from a ground-truth transition are not paired with it
 MAX_MATCH_FRAMES = 15
-
-
-def camera_clock(sessions: pd.DataFrame) -> dict[str, dict[str, float]]:
-    """``{session_id: {"offset_ns", "drift_ppm"}}`` from sessions.parquet's meta_json, where recorded."""
-    out: dict[str, dict[str, float]] = {}
-    if "meta_json" not in sessions.columns:
-        return out
-    for sid, meta_json in zip(sessions["session_id"], sessions["meta_json"]):
-        try:
-            extra = json.loads(meta_json).get("extra", {}) if isinstance(meta_json, str) else {}
-        except json.JSONDecodeError:
-            continue
-        clock = extra.get("camera_clock") if isinstance(extra, dict) else None
-        if isinstance(clock, dict) and "offset_ns" in clock:
-            out[str(sid)] = {"offset_ns": float(clock["offset_ns"]), "drift_ppm": float(clock.get("drift_ppm", 0.0))}
-    return out
 
 
 def scene_times_ns(stamp_ns: np.ndarray, offset_ns: float, drift_ppm: float) -> np.ndarray:
@@ -145,7 +130,7 @@ def measure(labels: pd.DataFrame, sessions: pd.DataFrame, ground_truth: pd.DataF
     Sessions without ground truth or without a recorded camera clock are
     listed under ``not_measured``.
     """
-    clocks = camera_clock(sessions)
+    clocks = camera_clocks(sessions)
     materials = dict(zip(sessions["session_id"].astype(str), sessions.get("material", pd.Series(dtype=str)).astype(str)))
     per_session: dict[str, Any] = {}
     not_measured: list[str] = []

@@ -18,7 +18,7 @@ from contactguard.errors import RecordingError
 from contactguard.recordings import csv_io, mcap_io
 from contactguard.recordings.config import SourceConfig
 from contactguard.recordings.ingest import ingest
-from contactguard.recordings.synthetic import synthetic_session
+from support.recordings import synthetic_session
 
 TABLES = ("sessions", "fbg", "frames", "motors", "ground_truth")
 

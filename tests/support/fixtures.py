@@ -1,5 +1,7 @@
-"""Shared fixtures for the tune and train tests: a tiny synthetic offline dataset
-with the columns of data/processed/offline.parquet, and the stage params."""
+"""Fixtures for the tuning tests and the tune/train stage tests (registered for
+every test by tests/conftest.py): a tiny synthetic offline dataset with the
+columns of data/processed/offline.parquet, and an empty project with its own
+MLflow store."""
 
 from __future__ import annotations
 
@@ -10,9 +12,7 @@ import pandas as pd
 import pytest
 
 from contactguard.tuning.data import OfflineData, from_frame
-from contactguard.tuning.synthetic import make_offline
-
-from tuning_support import ROOT, StageParams, stage_params, tiny_tune  # noqa: F401
+from support.tuning import make_offline
 
 
 @pytest.fixture(scope="session")

@@ -97,7 +97,7 @@ def make_offline(
     spec = {
         "feature_columns": names + [f"n{ni}_mean" for ni in range(3)],
         "channel_names": names,
-        "features": {"kind": "wavelength_shift_pm+node_mean", "source": "contactguard.tuning.synthetic"},
+        "features": {"kind": "wavelength_shift_pm+node_mean", "source": "tests/support/tuning.py"},
         "label": "label",
         "group": "placement_id",
     }

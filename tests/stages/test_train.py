@@ -18,7 +18,7 @@ from contactguard.errors import ModelError
 from contactguard.learners.onnx_export import onnx_proba
 from contactguard import training
 
-from tuning_support import stage_params
+from support.params import stage_params
 
 CONTRACT_KEYS = {
     "library", "feature_columns", "channel_names", "features", "params", "data_hash", "fit_time_s",

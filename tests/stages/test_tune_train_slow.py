@@ -15,9 +15,9 @@ import pytest
 from contactguard import paths
 from contactguard.learners import LIBRARIES
 from contactguard import training
-from contactguard.tuning.synthetic import make_offline
+from support.tuning import make_offline
 
-from tuning_support import ROOT, stage_params
+from support.params import ROOT, stage_params
 
 pytestmark = pytest.mark.slow
 

@@ -16,7 +16,7 @@ from contactguard.errors import ConfigError, DatasetError
 from contactguard import training
 from contactguard.tuning.data import load_offline, read_spec
 
-from tuning_support import stage_params
+from support.params import stage_params
 
 
 def test_tune_report_has_the_contract_keys_and_both_cvs(project: Path, offline) -> None:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from synthetic_world import FEATURES, train_tiny_model, tune_report, unseen_sessions
+from support.world import FEATURES, train_tiny_model, tune_report, unseen_sessions
 
 ROOT = Path(__file__).resolve().parents[2]
 

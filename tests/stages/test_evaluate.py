@@ -15,7 +15,7 @@ from contactguard.cli import app
 from contactguard.errors import ContactguardError, RegistryError
 from contactguard.tracking import registry
 
-from synthetic_world import LAG_SAMPLES, RATE_HZ, tune_report
+from support.world import LAG_SAMPLES, RATE_HZ, tune_report
 
 NAME = "contactguard-collision"
 
