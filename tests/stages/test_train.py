@@ -13,10 +13,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from contactguard import paths
+from contactguard import paths, training
 from contactguard.errors import ModelError
 from contactguard.learners.onnx_export import onnx_proba
-from contactguard import training
 
 from support.params import stage_params
 

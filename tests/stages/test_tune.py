@@ -9,14 +9,14 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+import yaml
 
-from contactguard import paths
-from contactguard.tuning.report import write_combined_table
+from contactguard import paths, training
 from contactguard.errors import ConfigError, DatasetError
-from contactguard import training
+from contactguard.stages import tune_table
 from contactguard.tuning.data import load_offline, read_spec
 
-from support.params import stage_params
+from support.params import ROOT, stage_params
 
 
 def test_tune_report_has_the_contract_keys_and_both_cvs(project: Path, offline) -> None:
@@ -71,7 +71,11 @@ def test_combined_table_lists_every_tuned_library(project: Path, offline) -> Non
     hist = None
     for lib in ("lightgbm", "sklearn_hist"):
         hist = training.tune(p, lib, offline, log_mlflow=False)
-    write_combined_table([paths.tune_report(lib) for lib in ("lightgbm", "sklearn_hist")], paths.TUNE_TABLE)
+    # the tune_table stage, on a project whose model.libraries are the two
+    params = yaml.safe_load((ROOT / "params.yaml").read_text())
+    params["model"]["libraries"] = ["sklearn_hist", "lightgbm"]
+    (project / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    tune_table.main()
     table = paths.TUNE_TABLE.read_text()
     assert "| lightgbm |" in table and "| sklearn_hist |" in table
     # hist has no row bagging: subsample 1 and 0.5 are the same model, and the report says so

@@ -4,6 +4,7 @@ stage commands as DVC runs them, in a temporary project."""
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -11,13 +12,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
-from contactguard import paths
+from contactguard import paths, training
 from contactguard.learners import LIBRARIES
-from contactguard import training
-from support.tuning import make_offline
 
 from support.params import ROOT, stage_params
+from support.tuning import make_offline
 
 pytestmark = pytest.mark.slow
 
@@ -40,10 +41,17 @@ def test_stage_commands_run_in_a_project(tmp_path: Path) -> None:
     (tmp_path / "data/processed").mkdir(parents=True)
     df.to_parquet(tmp_path / "data/processed/offline.parquet")
     (tmp_path / "data/processed/dataset.json").write_text(json.dumps(spec))
-    env = {"MLFLOW_TRACKING_URI": f"sqlite:///{tmp_path / 'mlflow.db'}", "PATH": str(Path(sys.executable).parent)}
-    for stage in ("tune", "train"):
+    env = {
+        "MLFLOW_TRACKING_URI": f"sqlite:///{tmp_path / 'mlflow.db'}",
+        "PATH": str(Path(sys.executable).parent),
+        "PYTHONPATH": os.environ.get("PYTHONPATH", ""),  # the code under test, where it is not installed
+    }
+    params = yaml.safe_load((tmp_path / "params.yaml").read_text())
+    params["model"]["libraries"] = ["lightgbm"]
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
+    for stage, library in (("tune", ["--library", "lightgbm"]), ("tune_table", []), ("train", ["--library", "lightgbm"])):
         out = subprocess.run(
-            [sys.executable, "-c", "from contactguard.cli import main; main()", "stage", stage, "--library", "lightgbm"],
+            [sys.executable, "-c", "from contactguard.cli import main; main()", "stage", stage, *library],
             cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300,
         )
         assert out.returncode == 0, out.stderr[-2000:]
@@ -52,3 +60,4 @@ def test_stage_commands_run_in_a_project(tmp_path: Path) -> None:
     meta = json.loads((tmp_path / "models/lightgbm/metadata.json").read_text())
     assert meta["params"] == report["chosen"]["params"] and len(meta["data_hash"]) == 64
     assert (tmp_path / "reports/plots/tune/lightgbm_learning_curves.csv").exists()
+    assert "| lightgbm |" in (tmp_path / "reports/tune/table.md").read_text()
