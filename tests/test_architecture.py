@@ -68,6 +68,22 @@ def test_no_import_cycle_between_packages() -> None:
         raise AssertionError("package cycle: " + "; ".join(shown)) from None
 
 
+# docs/architecture.md's package list, top to bottom: a package imports only
+# packages below it
+LAYERS = (
+    "cli", "stages", "config", "training", "evaluation", "online", "tracking", "tuning", "learners",
+    "dataset", "vision", "rig", "recordings", "artifact", "decision", "paths", "io", "errors", "section", "console",
+)
+
+
+def test_imports_go_down_the_documented_layers() -> None:
+    edges = package_graph()
+    unknown = sorted({p for edge in edges for p in edge} - set(LAYERS))
+    assert not unknown, f"packages missing from docs/architecture.md's list: {unknown}"
+    upward = [why for (a, b), why in edges.items() if LAYERS.index(a) >= LAYERS.index(b)]
+    assert not upward, "imports up the layers: " + "; ".join(upward)
+
+
 def test_no_private_name_is_imported_across_packages() -> None:
     crossing = []
     for module, path in source_files().items():
