@@ -32,6 +32,9 @@ import numpy as np
 from contactguard import paths
 from contactguard.io import write_json_atomically
 
+# the synthetic generators live with the tests (tests/support), not in the package
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
 
 FEATURES: dict[str, dict[str, Any]] = {
     "raw": {"raw": True},
@@ -45,7 +48,7 @@ def _train(spec: dict[str, Any]) -> tuple[Any, bytes, np.ndarray, np.ndarray, li
     from sklearn.ensemble import GradientBoostingClassifier
 
     from contactguard.dataset.features import compute_stream
-    from contactguard.recordings.synthetic import synthetic_session
+    from support.recordings import synthetic_session
 
     sessions = [synthetic_session(f"b{k}", duration_s=20.0, camera_rate_hz=None, seed=k) for k in range(3)]
     channels = sessions[0].meta.channel_names
@@ -187,14 +190,15 @@ def stream(
 ) -> dict[str, Any]:
     from contactguard.dataset.features import feature_names
     from contactguard.online.config import RunnerConfig
-    from contactguard.online.model import OnlineModel
+    from contactguard.artifact import ModelArtifact, ModelMetadata
     from contactguard.online.osc import OscOut
     from contactguard.online.runner import Runner, build_detector
     from contactguard.online.sources import UdpSource
 
     ctx = mp.get_context("spawn")
     cfg = RunnerConfig(model_uri="bench")
-    model = OnlineModel("bench", onnx_bytes, channels, feature_names(spec, channels), spec, None, "sklearn_gbm")
+    meta = ModelMetadata(library="sklearn_gbm", feature_columns=feature_names(spec, channels), channel_names=channels, features=spec)
+    model = ModelArtifact("bench", onnx_bytes, meta.to_dict(), meta)
     detector, notes = build_detector(model, cfg)
     port_q, results, done, ready = ctx.Queue(), ctx.Queue(), ctx.Event(), ctx.Event()
     n = int(rate_hz * duration_s)

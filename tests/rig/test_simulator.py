@@ -14,6 +14,7 @@ from contactguard.config import compose, load_params, params_from_dict
 from contactguard.rig.config import SimConfig
 from contactguard.evaluation.config import EventsConfig
 from contactguard.evaluation.metrics import contact_events
+from contactguard.recordings.session import Session
 from contactguard.rig.scenarios import (
     Rig,
     SessionPlan,
@@ -24,11 +25,17 @@ from contactguard.rig.scenarios import (
     touch_side,
     touches_with_bends,
 )
-from contactguard.rig.simulator import generate, sample_times, simulate_all, simulate_session, solve_plan
+from contactguard.rig.simulator import generate, sample_times, simulate_session, solve_plan
 
 from .conftest import tiny_config
 
 ROOT = Path(__file__).resolve().parents[2]
+
+
+def simulate_all(cfg: SimConfig) -> list[Session]:
+    """Every session of ``cfg`` in memory, in one process."""
+    rig = build_rig(cfg)
+    return [simulate_session(p, cfg, rig, i)[0] for i, p in enumerate(plan_sessions(cfg, rig))]
 
 
 def test_the_same_seed_gives_identical_tables(cfg: SimConfig) -> None:

@@ -10,8 +10,10 @@ import numpy as np
 from contactguard import paths
 from contactguard.errors import DatasetError
 from contactguard.io import atomic_path
+from contactguard import artifact
 from contactguard.online.inputs import require_stream_inputs
-from contactguard.online.model import RECORDING_LAYOUT_FIX, check_layout, load_model
+from contactguard.online.model import RECORDING_LAYOUT_FIX, check_layout
+from contactguard.recordings.sessions_table import read_sessions
 from contactguard.online.runner import build_detector, replay_trace
 from contactguard.online.sound import Trace, render_trace, write_wav
 from contactguard.online.sources import read_recording
@@ -19,11 +21,7 @@ from contactguard.online.sources import read_recording
 
 def pick_unseen(session_id: str | None, sessions_path: Path = paths.SESSIONS) -> dict[str, Any]:
     """The manifest row of ``session_id``, or of the first unseen session."""
-    import pandas as pd
-
-    if not sessions_path.exists():
-        raise DatasetError(f"{sessions_path}: not found; run the pipeline first (dvc repro) so there are sessions to replay")
-    sessions = pd.read_parquet(sessions_path)
+    sessions = read_sessions(sessions_path, "run the pipeline first (dvc repro) so there are sessions to replay", DatasetError)
     if session_id is not None:
         rows = sessions[sessions["session_id"] == session_id]
         if rows.empty:
@@ -66,7 +64,7 @@ def run_demo(cfg: Any, tracking_uri: str | None, session_id: str | None, source:
 
     row = pick_unseen(session_id)
     sid = str(row["session_id"])
-    model = load_model(cfg.model_uri, tracking_uri)
+    model = artifact.load(cfg.model_uri, tracking_uri)
     require_stream_inputs(model, f"the replay of session {sid}")
     detector, _ = build_detector(model, cfg)
     session = read_recording(str(row["source_path"]), source)

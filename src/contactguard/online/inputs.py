@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from contactguard.dataset.features import as_spec
 from contactguard.errors import ModelError
-from contactguard.online.model import OnlineModel
+from contactguard.artifact import ModelArtifact as OnlineModel
 
 
 def require_stream_inputs(model: OnlineModel, stream: str) -> None:
