@@ -179,6 +179,7 @@ stages:
       - src/contactguard/dataset/config.py
       - src/contactguard/evaluation/config.py
       - src/contactguard/evaluation/evaluate.py
+      - src/contactguard/evaluation/intervals.py
       - src/contactguard/evaluation/metrics.py
       - src/contactguard/learners
       - src/contactguard/online/config.py
@@ -235,6 +236,7 @@ stages:
       - src/contactguard/stages/tune_table.py
       - src/contactguard/tracking/config.py
       - src/contactguard/tuning/config.py
+      - src/contactguard/tuning/paper_table1.py
       - src/contactguard/tuning/cv.py
       - src/contactguard/tuning/report.py
       - src/contactguard/tuning/search.py

@@ -31,7 +31,7 @@ sim:
   placements: 5
   offline_material: abs
   offline_duration_s: 114.0
-  offline_probe_sessions: 1
+  offline_probe_sessions: 3
   offline_free_sessions: 1
   offline_free_duration_s: 120.0
   unseen:
@@ -240,6 +240,8 @@ model:
   threshold_prefer_on: 0.6
   threshold_j_tolerance: 0.01
   threshold_gap: 0.2
+  threshold_rule: events
+  threshold_max_false_alarms_per_min: 0.5
 tune:
   backend: local
   dask_address: ''

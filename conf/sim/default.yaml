@@ -7,7 +7,7 @@ placements: 5
 offline_material: abs
 offline_duration_s: 114.0
 # offline sessions with a stylus pressing the held CM from either side (0: the paper's protocol)
-offline_probe_sessions: 1
+offline_probe_sessions: 3
 # offline sessions of free sweeps, obstacle removed, over the whole bend range on
 # both sides (0: the paper's protocol); reports/coverage.md shows what they add
 offline_free_sessions: 1

@@ -261,30 +261,11 @@ def _verify(data: bytes, recorded: str, what: str, where: str, error: type[Excep
 
 
 def _check_features(artifact: ModelArtifact) -> ModelArtifact:
-    """Refuse, at load and naming the model, an ONNX input that does not fit the
-    metadata's features, or a feature spec its own channels cannot feed (the
-    transform would otherwise fail later with a training key's name)."""
-    from contactguard.dataset.features import as_spec, make_transform
-    from contactguard.errors import DatasetError
-
     n = artifact.predict.n_features
     if isinstance(n, int) and n != len(artifact.feature_columns):
         raise ModelError(
             f"{artifact.onnx_path or artifact.uri}: takes {n} features but metadata.json lists {len(artifact.feature_columns)}; {RETRAIN}"
         )
-    name = artifact.uri + (f" version {artifact.version}" if artifact.version else "")
-    try:
-        spec = as_spec(artifact.features)
-        ref = spec.reference_wavelength_nm
-        if ref is not None and len(ref) != len(artifact.channel_names):
-            raise ModelError(
-                f"model {name}: its metadata gives {len(ref)} reference wavelengths for its {len(artifact.channel_names)} "
-                f"channels ({','.join(artifact.channel_names)}), so its features cannot be computed; re-train it "
-                "(dvc repro) or use another model ('contactguard models' lists them)"
-            )
-        make_transform(spec, artifact.channel_names)
-    except DatasetError as err:
-        raise ModelError(f"model {name}: its feature spec cannot be applied to its channels ({err}); re-train it (dvc repro) or use another model") from None
     return artifact
 
 

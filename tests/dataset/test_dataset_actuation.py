@@ -14,7 +14,7 @@ from contactguard.config import load_params
 from contactguard.dataset.align import build_dataset
 from contactguard.dataset.config import AlignConfig, FeatureSpec
 from contactguard.errors import DatasetError
-from contactguard.vision import synthetic as sy
+from support import vision as sy
 from contactguard.vision.labels import label_frames
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -184,7 +184,13 @@ def test_a_model_whose_reference_wavelengths_do_not_fit_its_channels_is_refused(
     loading it names the model and what to do, not a training key."""
     channels = tiny_model.channel_names[:8]
     spec = {**tiny_model.spec, "reference_wavelength_nm": [1550.0] * 9}
-    bad = write_model_folder(tmp_path / "eight", tiny_model.clf, tiny_model.onnx_bytes, channels, spec)
+    from contactguard.dataset.features import feature_names
+
+    # the ONNX input still fits the metadata's feature list: only the spec is wrong
+    bad = write_model_folder(
+        tmp_path / "eight", tiny_model.clf, tiny_model.onnx_bytes, channels, spec,
+        feature_columns=feature_names(tiny_model.spec, tiny_model.channel_names),
+    )
     line = _one_error_line(_cli(["sonify", str(csv_session), "-o", str(tmp_path / "x.wav"), "--model", str(bad)], tmp_path))
     assert f"model {bad}" in line and "9 reference wavelengths for its 8 channels" in line and "re-train it" in line
     assert "align.features" not in line

@@ -14,7 +14,7 @@ import pytest
 
 from contactguard.dataset.features import compute_stream, feature_names, sample_feature_names
 from contactguard.online.config import RunnerConfig
-from contactguard.online.model import load_model
+from contactguard.artifact import load as load_model
 from contactguard.online.osc import OscOut
 from contactguard.online.runner import Runner, build_detector, replay_trace
 from contactguard.online.sources import ReplaySource

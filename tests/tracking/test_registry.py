@@ -114,7 +114,7 @@ def test_asking_for_what_is_not_there_is_one_line_saying_what_to_do(registry_uri
     with pytest.raises(RegistryError) as err:
         registry.promote(client, NAME, "7", reason="x", by="pytest")
     assert "version 7" in str(err.value) and "contactguard models" in str(err.value)
-    with pytest.raises(RegistryError, match="has no alias 'champion'.*contactguard promote"):
+    with pytest.raises(RegistryError, match="champion not found.*contactguard promote VERSION"):
         artifact.load(f"models:/{NAME}@champion", registry_uri)
     with pytest.raises(RegistryError, match="not usable"):
         registry.promote(client, NAME, "1", alias="latest", reason="x", by="pytest")

@@ -40,7 +40,9 @@ def _load(cfg: Any, tracking_uri: str | None) -> tuple[Any, Any, list[str]]:
     from contactguard.online.inputs import require_stream_inputs
     from contactguard.online.runner import build_detector
 
-    model = artifact.load(cfg.model_uri, tracking_uri)
+    from contactguard.online.model import check_features
+
+    model = check_features(artifact.load(cfg.model_uri, tracking_uri))
     require_stream_inputs(model, f"runner.stream.kind={cfg.stream.kind}")
     detector, notes = build_detector(model, cfg)
     return model, detector, notes

@@ -84,14 +84,29 @@ def _fmt(x: float) -> str:
 def cv_gate_failures(metadata: dict[str, Any], gates: GatesConfig) -> list[str]:
     """:func:`gate_failures` of a trained model's out-of-fold figures
     (``metadata["cv"]["out_of_fold"]``, its ``by_kind``: obstacle placements,
-    probe, free sweeps); not measured fails every gate, and so does a model
+    probe, free sweeps), events against the vision labels (:func:`vision_view`);
+    not measured fails every gate, and so does a model
     trained before out of fold was measured per kind when the per-kind gate is on."""
     oof = (metadata.get("cv") or {}).get("out_of_fold")
     if not oof:
         return ["out-of-fold figures not measured (set model.oof_max_rows: null and rerun train)"]
     if gates.min_kind_balanced_accuracy is not None and not oof.get("by_kind"):
         return ["out-of-fold figures per kind not measured (rerun train)"]
-    return gate_failures({"overall": oof, "by_kind": oof.get("by_kind", {})}, gates)
+    by_kind = {kind: vision_view(block) for kind, block in (oof.get("by_kind") or {}).items()}
+    return gate_failures({"overall": vision_view(oof), "by_kind": by_kind}, gates)
+
+
+def vision_view(block: dict[str, Any]) -> dict[str, Any]:
+    """``block`` with its event figures against the vision labels (the ``*_vision``
+    keys) in place of those against ground truth: the winner is chosen with what
+    a lab has, so the simulator's truth measures the choice but never makes it."""
+    out = {k: v for k, v in block.items() if k != "by_kind"}
+    for key, value in block.items():
+        if key.endswith("_vision"):
+            out[key[: -len("_vision")]] = value
+    if "events_vs_ground_truth" in out:
+        out["events_vs_ground_truth"] = 0
+    return out
 
 
 def is_contact_free(block: dict[str, Any]) -> bool:

@@ -26,3 +26,9 @@ class ModelConfig(Section):
     threshold_prefer_on: float = Field(default=0.6, gt=0, lt=1)
     threshold_j_tolerance: float = Field(default=0.01, ge=0, le=1)
     threshold_gap: float = Field(default=0.2, gt=0, lt=1)
+    # how "on" is chosen from the out-of-fold probabilities (training.thresholds):
+    # "events", the lowest "on" whose out-of-fold false alarms per minute of free
+    # motion (against the vision labels) stay within threshold_max_false_alarms_per_min;
+    # "roc", Youden's J as above
+    threshold_rule: Literal["events", "roc"] = "events"
+    threshold_max_false_alarms_per_min: float = Field(default=0.5, gt=0)

@@ -12,7 +12,7 @@ from contactguard.errors import DatasetError
 from contactguard.io import atomic_path
 from contactguard import artifact
 from contactguard.online.inputs import require_stream_inputs
-from contactguard.online.model import RECORDING_LAYOUT_FIX, check_layout
+from contactguard.online.model import RECORDING_LAYOUT_FIX, check_features, check_layout
 from contactguard.recordings.sessions_table import read_sessions
 from contactguard.online.runner import build_detector, replay_trace
 from contactguard.online.sound import Trace, render_trace, write_wav
@@ -64,7 +64,7 @@ def run_demo(cfg: Any, tracking_uri: str | None, session_id: str | None, source:
 
     row = pick_unseen(session_id)
     sid = str(row["session_id"])
-    model = artifact.load(cfg.model_uri, tracking_uri)
+    model = check_features(artifact.load(cfg.model_uri, tracking_uri))
     require_stream_inputs(model, f"the replay of session {sid}")
     detector, _ = build_detector(model, cfg)
     session = read_recording(str(row["source_path"]), source)

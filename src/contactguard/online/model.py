@@ -32,3 +32,25 @@ def check_layout(model: ModelArtifact, stream_channels: list[str], where: str = 
     raise ModelError(
         f"model {model.uri} expects channels {','.join(m)} but {where} has {','.join(s)} ({why}); {fix}"
     )
+
+
+def check_features(model: ModelArtifact) -> ModelArtifact:
+    """Refuse, at load and naming the model, a feature spec its own channels
+    cannot feed (the transform would otherwise fail with a training key's name)."""
+    from contactguard.dataset.features import as_spec, make_transform
+    from contactguard.errors import DatasetError
+
+    name = model.uri + (f" version {model.version}" if model.version else "")
+    try:
+        spec = as_spec(model.features)
+        ref = spec.reference_wavelength_nm
+        if ref is not None and len(ref) != len(model.channel_names):
+            raise ModelError(
+                f"model {name}: its metadata gives {len(ref)} reference wavelengths for its {len(model.channel_names)} "
+                f"channels ({','.join(model.channel_names)}), so its features cannot be computed; re-train it "
+                "(dvc repro) or use another model ('contactguard models' lists them)"
+            )
+        make_transform(spec, model.channel_names)
+    except DatasetError as err:
+        raise ModelError(f"model {name}: its feature spec cannot be applied to its channels ({err}); re-train it (dvc repro) or use another model") from None
+    return model

@@ -224,7 +224,7 @@ class SimConfig(Section):
     # Offline sessions (of offline_duration_s) in which a stylus of the offline
     # material presses on the held CM from either side: contacts on the outer
     # side of the bend, which no fixed obstacle gives. 0: the paper's protocol.
-    offline_probe_sessions: int = Field(default=1, ge=0)
+    offline_probe_sessions: int = Field(default=3, ge=0)
     # Offline sessions of free sweeps with the obstacle removed (offline_free_duration_s
     # each): free motion over the whole bend range on both sides, so that no bend
     # is "contact" by itself in the offline data. 0: the paper's protocol.

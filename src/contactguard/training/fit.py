@@ -19,7 +19,6 @@ import numpy as np
 
 from contactguard import paths
 from contactguard.artifact import ONNX_FILE, METADATA_FILE, ModelMetadata, read_metadata, write_model
-from contactguard.decision import choose_thresholds
 from contactguard.errors import ModelError
 from contactguard.evaluation.evaluate import out_of_fold_metrics
 from contactguard.evaluation.intervals import flat_bounds
@@ -28,6 +27,7 @@ from contactguard.learners.base import Knobs, Learner
 from contactguard.learners.onnx_export import PARITY_ATOL, check_parity, onnx_proba
 from contactguard.training.params import StageParams, check_library
 from contactguard.training.search import read_tune_report
+from contactguard.training.thresholds import choose as choose_thresholds
 from contactguard.tuning.cv import grouped
 from contactguard.tuning.data import OfflineData, sample_rows
 
@@ -49,13 +49,12 @@ def fit_model(params: StageParams, library: str, data: OfflineData, report: dict
     knobs = Knobs.from_dict(report["chosen"]["params"])
     oof = data.subset(sample_rows(len(data.y), params.model.oof_max_rows, params.seed))
     p_oof = out_of_fold_proba(library, knobs, oof, params)
-    m = params.model
-    thresholds = choose_thresholds(
-        oof.y, p_oof, gap=m.threshold_gap, prefer_on=m.threshold_prefer_on, j_tolerance=m.threshold_j_tolerance
-    )
     oof_accuracy = float(np.mean((p_oof >= 0.5) == oof.y))
-    # the gates' figures (events need every sample of a session in time order)
+    # events (the threshold rule's and the gates' figures) need every sample of a session in time order
     whole = len(oof.y) == len(data.y) and oof.sessions is not None and oof.t_ns is not None
+    thresholds = choose_thresholds(
+        params.model, params.evaluate.events, oof.y, p_oof, oof.sessions if whole else None, oof.t_ns if whole else None
+    )
     oof_metrics = (
         out_of_fold_metrics(
             oof.sessions, oof.t_ns, oof.y, p_oof, thresholds, params.evaluate, oof.gt_contact, oof.groups
