@@ -35,3 +35,24 @@ def test_missing_params_is_one_line_and_exit_2(tmp_path) -> None:
     out = _run("config", "check", cwd=str(tmp_path))
     assert out.returncode == 2
     assert "params.yaml" in out.stderr and "Traceback" not in out.stderr
+
+
+import pytest  # noqa: E402
+
+
+@pytest.mark.parametrize(
+    ("args", "phrase"),
+    [
+        (("modles",), "No such command 'modles'"),
+        (("models", "--verbose-please"), "No such option: --verbose-please"),
+        (("promote",), "Missing argument 'version'"),
+    ],
+    ids=["unknown command", "unknown option", "missing argument"],
+)
+def test_usage_errors_are_one_line_exit_2_and_no_traceback(args: tuple[str, ...], phrase: str) -> None:
+    out = _run(*args)
+    assert out.returncode == 2
+    assert "Traceback" not in out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ")
+    assert phrase in lines[0] and "contactguard --help" in lines[0]

@@ -111,6 +111,18 @@ def test_out_of_fold_gates_read_the_training_metadata() -> None:
         assert "not measured" in failure and "oof_max_rows" in failure
 
 
+def test_out_of_fold_gates_read_the_events_against_the_vision_labels() -> None:
+    # given out-of-fold figures whose ground-truth events pass but whose vision-label events do not
+    gates = GatesConfig()
+    oof = GOOD["overall"] | {
+        "false_alarms_per_min_vision": 1.8, "events_vs_ground_truth": 1,
+        "by_kind": {"placement": {"balanced_accuracy": 0.95, "n_events": 60.0, "missed_share_vision": 0.05}},
+    }
+    # then the choice reads what a lab has (the vision labels): the truth only measures it
+    assert cv_gate_failures({"cv": {"out_of_fold": oof}}, gates) == ["false alarms per minute 1.8 > 1"]
+    assert cv_gate_failures({"cv": {"out_of_fold": oof | {"false_alarms_per_min_vision": 0.4}}}, gates) == []
+
+
 def test_reports_selecting_by_different_scores_are_refused() -> None:
     with pytest.raises(ContactguardError, match="different scores"):
         choose_winner([score("a", 0.9), CvScore("b", "kfold", 0.99, 0.0, {})])

@@ -92,10 +92,20 @@ def main() -> None:
     except typer.Abort:
         typer.echo("aborted", err=True)
         sys.exit(130)
-    except Exception as err:  # click usage errors
-        import click
-
-        if isinstance(err, click.ClickException):
-            err.show()
+    except Exception as err:
+        if isinstance(err, _usage_errors()):
+            # a mistyped command, an unknown option, a missing argument: one line, exit 2
+            text = err.format_message().strip()
+            message = text.splitlines()[0].rstrip(".") if text else type(err).__name__
+            typer.echo(f"error: {message}; 'contactguard --help' lists the commands and 'contactguard COMMAND --help' their options", err=True)
             sys.exit(2)
         raise
+
+
+def _usage_errors() -> tuple[type[Exception], ...]:
+    """The exception classes a command-line usage error arrives as: typer 0.29
+    raises from its own bundled click (``typer.TyperException``), older typer
+    from click itself."""
+    import click
+
+    return (click.ClickException, getattr(typer, "TyperException", click.ClickException))
