@@ -32,8 +32,8 @@ sim:
   offline_material: abs
   offline_duration_s: 114.0
   offline_probe_sessions: 3
-  offline_free_sessions: 1
-  offline_free_duration_s: 120.0
+  offline_free_sessions: 2
+  offline_free_duration_s: 90.0
   unseen:
   - material: gelatin
     count: 10

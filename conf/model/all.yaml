@@ -16,6 +16,7 @@ threshold_j_tolerance: 0.01
 threshold_gap: 0.2
 # train: how "on" is chosen (src/contactguard/training/thresholds.py). events:
 # the lowest "on" whose out-of-fold false alarms a minute of free motion
-# (against the vision labels) stay within the budget below; roc: Youden's J
+# (against the vision labels) stay within the budget below in every kind of
+# offline session (placements, stylus, free sweeps); roc: Youden's J
 threshold_rule: events
 threshold_max_false_alarms_per_min: 0.5

@@ -10,8 +10,8 @@ offline_duration_s: 114.0
 offline_probe_sessions: 3
 # offline sessions of free sweeps, obstacle removed, over the whole bend range on
 # both sides (0: the paper's protocol); reports/coverage.md shows what they add
-offline_free_sessions: 1
-offline_free_duration_s: 120.0
+offline_free_sessions: 2
+offline_free_duration_s: 90.0
 # new places and seeds for every kind: about 170 contact events (>= 37 a kind)
 # and 23.6 minutes of free motion by the simulator's ground truth (docs/rig.md)
 unseen:

@@ -60,3 +60,18 @@ def test_without_whole_sessions_the_roc_rule_is_used() -> None:
     # no session or time columns (subsampled rows): the sample ROC's Youden rule
     th = choose(_config(0.5), EventsConfig(), y, p, None, None)
     assert th.on == 0.6  # Youden's J is flat and 0.6 (the preferred "on") is within its tolerance
+
+
+def test_the_budget_holds_in_every_kind_of_session_not_only_on_average() -> None:
+    # given a long placement session that is quiet, and a short free-sweep session with one 0.6 blip
+    t1, y1, p1 = _session([(5, 7, 0.9), (20, 22, 0.9)], [], duration_s=600.0)
+    t2, y2, p2 = _session([], [(30, 0.6)], duration_s=60.0)
+    t = np.concatenate([t1, t2])
+    y, p = np.concatenate([y1, y2]), np.concatenate([p1, p2])
+    sessions = np.repeat(["p0", "free0"], [t1.size, t2.size])
+    # pooled, "on" 0.5 raises one false alarm in ~11 minutes of free motion: within 0.5 a minute
+    (pooled,) = [c for c in score_candidates(sessions, t, y, p, EventsConfig(), gap=0.2) if c.thresholds.on == 0.5]
+    assert pooled.false_alarms_per_min < 0.5
+    # when the sessions' kinds are known, the free sweeps alone raise 1 a minute: "on" must clear the blip
+    th = choose(_config(0.5), EventsConfig(), y, p, sessions, t, placements=sessions)
+    assert th.on == 0.65

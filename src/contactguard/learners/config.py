@@ -28,7 +28,8 @@ class ModelConfig(Section):
     threshold_gap: float = Field(default=0.2, gt=0, lt=1)
     # how "on" is chosen from the out-of-fold probabilities (training.thresholds):
     # "events", the lowest "on" whose out-of-fold false alarms per minute of free
-    # motion (against the vision labels) stay within threshold_max_false_alarms_per_min;
+    # motion (against the vision labels) stay within threshold_max_false_alarms_per_min
+    # in every kind of offline session (placements, stylus, free sweeps);
     # "roc", Youden's J as above
     threshold_rule: Literal["events", "roc"] = "events"
     threshold_max_false_alarms_per_min: float = Field(default=0.5, gt=0)

@@ -228,8 +228,8 @@ class SimConfig(Section):
     # Offline sessions of free sweeps with the obstacle removed (offline_free_duration_s
     # each): free motion over the whole bend range on both sides, so that no bend
     # is "contact" by itself in the offline data. 0: the paper's protocol.
-    offline_free_sessions: int = Field(default=1, ge=0)
-    offline_free_duration_s: float = Field(default=120.0, gt=0)
+    offline_free_sessions: int = Field(default=2, ge=0)
+    offline_free_duration_s: float = Field(default=90.0, gt=0)
     unseen: list[UnseenSet] = Field(default_factory=_default_unseen)
     # Worker processes over sessions.
     workers: int = Field(default=2, ge=1)

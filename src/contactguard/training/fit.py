@@ -53,7 +53,8 @@ def fit_model(params: StageParams, library: str, data: OfflineData, report: dict
     # events (the threshold rule's and the gates' figures) need every sample of a session in time order
     whole = len(oof.y) == len(data.y) and oof.sessions is not None and oof.t_ns is not None
     thresholds = choose_thresholds(
-        params.model, params.evaluate.events, oof.y, p_oof, oof.sessions if whole else None, oof.t_ns if whole else None
+        params.model, params.evaluate.events, oof.y, p_oof, oof.sessions if whole else None, oof.t_ns if whole else None,
+        oof.groups,
     )
     oof_metrics = (
         out_of_fold_metrics(
