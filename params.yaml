@@ -214,7 +214,9 @@ align:
     fibre_angles_deg: []
     reference_wavelength_nm: null
     temporal:
-      lags_ms: []
+      lags_ms:
+      - 100
+      - 250
       of: shape
       max_gap_ms: null
     actuation: false
@@ -246,6 +248,7 @@ tune:
   backend: local
   dask_address: ''
   dask_workers: 2
+  local_workers: 2
   max_rows: 4000
   stage1:
     n_estimators:

@@ -36,3 +36,5 @@ align:
   features:
     raw: true
     shape: false
+    temporal:
+      lags_ms: []   # per sample, as the paper

@@ -3,6 +3,7 @@
 backend: local          # or dask
 dask_address: ""        # empty: a LocalCluster of dask_workers for the stage
 dask_workers: 2
+local_workers: 2         # backend local: fits at once (threads); also train's out-of-fold folds
 max_rows: 4000          # tune on a seeded random subset of the offline rows (null: all)
 stage1:                 # the paper: n_estimators {100,250,500} x max_depth {3,5,7}
   n_estimators: [50, 100]

@@ -36,11 +36,21 @@ OOF_LOGGED = ("balanced_accuracy", "false_alarms_per_min", "missed_share", "late
 
 def out_of_fold_proba(library: str, knobs: Knobs, data: OfflineData, params: StageParams) -> np.ndarray:
     """Probabilities of each row of ``data`` from a model that did not see its placement."""
+    from joblib import Parallel, delayed
+
     folds = grouped(data.groups, params.cv)
-    p = np.full(len(data.y), np.nan)
-    for tr, te in folds.splits:
+
+    def held_out(tr: np.ndarray, te: np.ndarray) -> np.ndarray:
         learner = build(library, knobs, seed=params.seed, n_threads=params.model.n_threads)
-        p[te] = learner.fit(data.X[tr], data.y[tr]).predict_proba(data.X[te])
+        return learner.fit(data.X[tr], data.y[tr]).predict_proba(data.X[te])
+
+    # one fit per held-out group, tune.local_workers at a time (threads: the
+    # libraries release the GIL while building trees); each fit is seeded, so
+    # the probabilities do not depend on the order
+    results = Parallel(n_jobs=params.tune.local_workers, prefer="threads")(delayed(held_out)(tr, te) for tr, te in folds.splits)
+    p = np.full(len(data.y), np.nan)
+    for (_, te), p_te in zip(folds.splits, results, strict=True):
+        p[te] = p_te
     return p
 
 

@@ -72,7 +72,7 @@ def dask_client(cfg: TuneConfig) -> Iterator[Any]:
 @contextlib.contextmanager
 def executor(cfg: TuneConfig, X: np.ndarray, y: np.ndarray, folds: dict[str, Folds]) -> Iterator[Executor]:
     if cfg.backend == "local":
-        yield LocalExecutor(X, y, folds)
+        yield LocalExecutor(X, y, folds, cfg.local_workers)
     else:
         with dask_client(cfg) as client:
             yield DaskExecutor(client, X, y, folds)

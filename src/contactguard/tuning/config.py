@@ -63,6 +63,10 @@ class TuneConfig(Section):
     # empty: start a LocalCluster of dask_workers workers for the stage
     dask_address: str = ""
     dask_workers: int = Field(default=2, ge=1)
+    # fits at once with backend local (threads: the libraries release the GIL while
+    # they build trees); also train's out-of-fold folds. 2 on the 2-core machine:
+    # the tune and train stages take about half the time of one after another
+    local_workers: int = Field(default=2, ge=1)
     # null: tune on every offline row; else on a seeded random subset this large
     max_rows: int | None = Field(default=None, ge=100)
     stage1: Stage1Grid

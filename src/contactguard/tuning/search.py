@@ -83,17 +83,21 @@ class Executor(Protocol):
 
 
 class LocalExecutor:
-    """Fits one after another in this process."""
+    """Fits in this process, ``workers`` at a time (threads; results in task order)."""
 
-    def __init__(self, X: np.ndarray, y: np.ndarray, folds: dict[str, Folds]) -> None:
-        self.X, self.y, self.folds = X, y, folds
+    def __init__(self, X: np.ndarray, y: np.ndarray, folds: dict[str, Folds], workers: int = 1) -> None:
+        self.X, self.y, self.folds, self.workers = X, y, folds, workers
 
     def run(self, tasks: Sequence[FitTask]) -> list[FoldScore]:
-        out = []
-        for t in tasks:
+        from joblib import Parallel, delayed
+
+        def one(t: FitTask) -> FoldScore:
             tr, te = self.folds[t.kind].splits[t.fold]
-            out.append(fit_and_score(t.library, t.knobs, t.seed, t.n_threads, self.X, self.y, tr, te))
-        return out
+            return fit_and_score(t.library, t.knobs, t.seed, t.n_threads, self.X, self.y, tr, te)
+
+        if self.workers <= 1:
+            return [one(t) for t in tasks]
+        return list(Parallel(n_jobs=self.workers, prefer="threads")(delayed(one)(t) for t in tasks))
 
 
 @dataclass
