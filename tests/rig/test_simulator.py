@@ -89,12 +89,14 @@ def test_offline_probe_sessions_press_on_both_sides_and_change_nothing_else() ->
     rig = build_rig(cfg)
     plans = plan_sessions(cfg, rig)
     probes = [p for p in plans if p.role == "offline" and p.touches]
-    assert len(probes) == cfg.offline_probe_sessions == 1
-    probe = probes[0]
-    assert probe.material == cfg.offline_material and probe.placement_id == "probe0"
-    assert round(probe.duration_s * cfg.fbg.rate_hz) == 11_400
-    sides = [touch_side(rig, t, bend) for t, bend in touches_with_bends(probe)]
-    assert len(sides) >= 10 and sides.count("outer") >= 3 and sides.count("inner") >= 3
+    # three, so that holding one out of grouped CV leaves outer-side contacts to learn from
+    assert len(probes) == cfg.offline_probe_sessions == 3
+    assert [p.placement_id for p in probes] == ["probe0", "probe1", "probe2"]
+    for probe in probes:
+        assert probe.material == cfg.offline_material
+        assert round(probe.duration_s * cfg.fbg.rate_hz) == 11_400
+        sides = [touch_side(rig, t, bend) for t, bend in touches_with_bends(probe)]
+        assert len(sides) >= 10 and sides.count("outer") >= 3 and sides.count("inner") >= 3
     paper = plan_sessions(cfg.model_copy(update={"offline_probe_sessions": 0}), rig)
     assert paper == [p for p in plans if p not in probes]
     # the probes come after the placements and the unseen sets: only the free sweeps, after them, move on the device clock
@@ -135,11 +137,20 @@ def test_the_free_sweeps_cover_every_contact_bend_on_both_sides_and_move_nothing
     cfg = load_params(ROOT / "params.yaml").sim
     rig = build_rig(cfg)
     plans = plan_sessions(cfg, rig)
-    (free,) = [p for p in plans if p.placement_id.startswith("free")]
-    assert (free.role, free.material, free.obstacle, free.touches) == ("offline", cfg.offline_material, None, ())
-    assert free.placement_id == "free0" and free.duration_s == cfg.offline_free_duration_s
-    t_s = np.arange(round(free.duration_s * cfg.fbg.rate_hz)) / cfg.fbg.rate_hz
-    swept_deg = np.rad2deg(command_profile(free.strokes, t_s))
+    frees = [p for p in plans if p.placement_id.startswith("free")]
+    # two, so that holding one out of grouped CV leaves free motion at every bend to learn from
+    assert [p.placement_id for p in frees] == ["free0", "free1"] and len(frees) == cfg.offline_free_sessions
+    for free in frees:
+        assert (free.role, free.material, free.obstacle, free.touches) == ("offline", cfg.offline_material, None, ())
+        assert free.duration_s == cfg.offline_free_duration_s
+    swept = []
+    for free in frees:
+        t_s = np.arange(round(free.duration_s * cfg.fbg.rate_hz)) / cfg.fbg.rate_hz
+        swept.append(np.rad2deg(command_profile(free.strokes, t_s)))
+    # each session on its own reaches both extremes; together they fill every bin
+    for one in swept:
+        assert one.min() < -60 and one.max() > 60
+    swept_deg = np.concatenate(swept)
     # the planned contact bends: every hit's target (past the bend of first contact) and every touched hold
     bends = np.rad2deg(np.concatenate([
         [s.target_rad for p in plans for s in p.strokes if s.kind == "hit"],
@@ -185,6 +196,8 @@ def _tiny_params(tmp: Path) -> None:
         "offline_duration_s": 2.0,
         "unseen": [{"material": "foam", "count": 1, "duration_s": 2.0}],
         "offline_free_duration_s": 2.0,
+        "offline_probe_sessions": 1,
+        "offline_free_sessions": 1,
         "workers": 1,
     }
     (tmp / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
