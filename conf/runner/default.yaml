@@ -18,6 +18,8 @@ stream:
   replay_path: null
   replay_speed: 1.0    # 0: as fast as possible
   lsl_name: contactguard-fbg
+  # device time stepping back, or ahead of the runner's clock by more: a clock jump (new segment)
+  max_clock_jump_s: 2.0
 osc:
   host: 127.0.0.1
   port: 9001
@@ -27,6 +29,11 @@ thresholds:
   "on": 0.6
   "off": 0.4
   min_hold_s: 0.25
+# samples outside the training data's wavelength range (+- margin) are dropped;
+# this many in a row report the sensor faulty (/sensor 2)
+plausibility:
+  margin_nm: 2.0
+  fault_after_samples: 10
 sound:
   sample_rate_hz: 22050
   silent_below: 0.3

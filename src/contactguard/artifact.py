@@ -46,7 +46,9 @@ class ModelMetadata:
 
     The field order is the file's key order. ``features`` is the feature spec
     (``dataset.features.make_transform``); ``thresholds`` the hysteresis
-    thresholds chosen out of fold (``decision.Thresholds.to_dict``).
+    thresholds chosen out of fold (``decision.Thresholds.to_dict``);
+    ``wavelength_range_nm`` the range of raw wavelengths the offline sessions
+    held, which the runner's plausibility check widens by a margin.
     """
 
     library: str
@@ -66,6 +68,9 @@ class ModelMetadata:
     onnx_parity_atol: float | None = None
     thresholds: dict[str, Any] | None = None
     cv: dict[str, Any] = field(default_factory=dict)
+    # the raw wavelengths the training data saw, per channel in channel_names order:
+    # {"min": [...], "max": [...]} (nm; align's dataset.json); None for older models
+    wavelength_range_nm: dict[str, list[float]] | None = None
 
     REQUIRED = ("library", "feature_columns")
 

@@ -37,6 +37,22 @@ GOOD = packet.encode(1, 10, np.full(9, 1550.0))
 
 
 @pytest.mark.parametrize(
+    ("data", "lost", "infinite"),
+    [
+        (packet.encode(1, 10, np.array([1550.0] * 8 + [np.nan])), [8], []),
+        (packet.encode(1, 10, np.array([np.inf] + [1550.0] * 8), float64=True), [], [0]),
+        (packet.HEADER.pack(packet.MAGIC, 1, 0, 9, 1, 10) + struct.pack("<8f", *([1550.0] * 8)) + b"\x00\x00\xc0\x7f", [8], []),
+    ],
+)
+def test_lost_and_infinite_values_are_passed_on_for_the_detector_to_judge(data: bytes, lost: list[int], infinite: list[int]) -> None:
+    """A lost peak (NaN) is held by the detector as ingest holds it, an
+    infinite value refused as implausible: the decoder keeps them as sent."""
+    code, dec = _decode(data)
+    assert code == packet.OK
+    assert list(np.flatnonzero(np.isnan(dec.values))) == lost and list(np.flatnonzero(np.isinf(dec.values))) == infinite
+
+
+@pytest.mark.parametrize(
     ("data", "reason"),
     [
         (GOOD[:10], "short"),
@@ -47,9 +63,6 @@ GOOD = packet.encode(1, 10, np.full(9, 1550.0))
         (b"HELLO WORLD, this is not a packet at all!!", "garbage"),
         (GOOD[:4] + b"\x02" + GOOD[5:], "bad_version"),
         (packet.encode(1, 10, np.full(8, 1550.0)), "wrong_channels"),
-        (packet.encode(1, 10, np.array([1550.0] * 8 + [np.nan])), "non_finite"),
-        (packet.encode(1, 10, np.array([np.inf] + [1550.0] * 8), float64=True), "non_finite"),
-        (packet.HEADER.pack(packet.MAGIC, 1, 0, 9, 1, 10) + struct.pack("<8f", *([1550.0] * 8)) + b"\x00\x00\xc0\x7f", "non_finite"),
     ],
 )
 def test_bad_datagram_is_refused_with_its_reason(data: bytes, reason: str) -> None:

@@ -70,7 +70,18 @@ def receiver() -> Any:
     r.close()
 
 
+def ingest_filled(fbg: Any, channels: list[str], max_run: int = 5) -> np.ndarray:
+    """The wavelengths as ingest stores them: short runs of lost peaks held."""
+    from contactguard.recordings.issues import IssueLog
+    from contactguard.recordings.tables import fill_short_nan_runs
+
+    return fill_short_nan_runs(fbg, channels, max_run, IssueLog("test"), "fbg")[channels].to_numpy()
+
+
 def test_replay_gives_the_probabilities_and_states_of_batch_prediction(tiny_model: TinyModel, receiver: Receiver) -> None:
+    """Given a recording with lost peaks, the runner scores every sample, the
+    lost peaks held as ingest holds them, with batch prediction's
+    probabilities and evaluation's states."""
     s = session(seed=21, nan_rows=(5, 6, 300))
     model = load_model(str(tiny_model.folder))
     cfg = _cfg()
@@ -82,9 +93,8 @@ def test_replay_gives_the_probabilities_and_states_of_batch_prediction(tiny_mode
     runner.out.close()
     assert stats.ended == "end of stream"
     t, p, state = runner.trace_arrays()
-    finite = s.fbg[tiny_model.channel_names].notna().all(axis=1).to_numpy()
-    assert stats.received == finite.sum() == len(p) and stats.dropped == {"non_finite": 3}
-    batch = tiny_model.batch_probabilities(s.fbg[tiny_model.channel_names].to_numpy()[finite])
+    assert stats.received == len(s.fbg) == len(p) and stats.dropped == {} and stats.lost_peaks_dropped == 0
+    batch = tiny_model.batch_probabilities(ingest_filled(s.fbg, tiny_model.channel_names))
     assert np.abs(p - batch).max() <= 1e-6
     np.testing.assert_array_equal(state, apply_hysteresis(batch, t, detector.thresholds))
     assert 0 < state.sum() < len(state)  # the session does hold a collision to detect
@@ -129,16 +139,17 @@ def test_udp_round_trip_with_every_kind_of_bad_packet(tiny_model: TinyModel, rec
         "garbage": b"\x13\x37" * 40,
         "bad_version": good[0][:4] + b"\x09" + good[0][5:],
         "wrong_channels": packet.encode(0, 0, raw[0][:5]),
-        "non_finite": packet.encode(0, 0, np.full(9, np.nan)),
     }
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    t0 = time.monotonic_ns()
     for i, g in enumerate(good):
         tx.sendto(g, src.address)
         if i % 40 == 0:
             for b in bad.values():
                 tx.sendto(b, src.address)
         if i % 20 == 0:
-            time.sleep(0.002)  # 2 cores shared: do not outrun the runner's thread
+            # at the recording's pace: the hold times run on the runner's clock
+            time.sleep(max(0.0, (t[i] - t[0] - (time.monotonic_ns() - t0)) / 1e9))
     tx.close()
     assert _wait_for(lambda: len(receiver.values("probability")) >= len(good))
     runner.stop()
@@ -147,7 +158,7 @@ def test_udp_round_trip_with_every_kind_of_bad_packet(tiny_model: TinyModel, rec
     src.close()
     n_bad = len(range(0, len(good), 40))
     assert runner.stats.dropped == {k: n_bad for k in bad}
-    assert runner.stats.received == len(good)
+    assert runner.stats.received == len(good) and runner.stats.duplicates_dropped == runner.stats.reordered_dropped == 0
     got = np.asarray(receiver.values("probability"))
     # OSC floats are float32
     np.testing.assert_allclose(got, tiny_model.batch_probabilities(raw), atol=1e-6)
@@ -172,7 +183,8 @@ def test_heartbeat_ten_a_second_and_status_once_a_second_without_input(tiny_mode
     beats = receiver.values("heartbeat")
     assert 12 <= len(beats) <= 14 and beats == list(range(len(beats)))
     assert receiver.values("state") == [0, 0]  # at the start and after a second
-    assert set(receiver.values("sensor")) == {0} and len(receiver.values("sensor")) == 3
+    # lost at the start, twice by the status repeat (at 0 and 1 s); never ok without a sample
+    assert receiver.values("sensor") == [0, 0, 0]
     assert receiver.values("probability") == []
 
 
@@ -233,16 +245,18 @@ def test_osc_source_takes_floats_and_drops_the_rest() -> None:
         msg("/contactguard/fbg", [1550.0, 1552.0, 1554.0]),
         msg("/contactguard/other", [1.0, 2.0, 3.0]),
         msg("/contactguard/fbg", [1.0, 2.0]),
-        msg("/contactguard/fbg", [1.0, float("nan"), 3.0]),
         msg("/contactguard/fbg", [1.0, "x", 3.0]),
         b"\x00garbage\xff" * 3,
+        # a lost peak is passed on, for the detector to hold as ingest does
+        msg("/contactguard/fbg", [1550.0, float("nan"), 1554.0]),
     ):
         tx.sendto(d, src.address)
     results = [src.receive(1.0) for _ in range(6)]
     tx.close()
     src.close()
-    assert results == [1, 0, 0, 0, 0, 0]
-    assert src.drops == {"wrong_address": 1, "wrong_channels": 1, "non_finite": 1, "bad_type": 1, "garbage": 1}
+    assert results == [1, 0, 0, 0, 0, 1]
+    assert src.drops == {"wrong_address": 1, "wrong_channels": 1, "bad_type": 1, "garbage": 1}
+    assert src.values[0] == 1550.0 and np.isnan(src.values[1])
 
 
 def test_probability_sent_is_clamped_and_never_nan(receiver: Receiver) -> None:

@@ -1,7 +1,8 @@
 """A model with temporal features, live: a recording streamed through the
 runner gives align's batch features (max |delta| <= 1e-9) and batch
-prediction's probabilities, at the stream's start, across lost (NaN) and
-dropped samples, and after a gap long enough to restart the window."""
+prediction's probabilities, at the stream's start, across lost peaks (NaN,
+held as ingest holds them) and dropped samples, and after a gap long enough
+to restart the window."""
 
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ from contactguard.online.osc import OscOut
 from contactguard.online.runner import Runner, build_detector, replay_trace
 from contactguard.online.sources import ReplaySource
 from online.conftest import export_onnx, session, write_model_folder
+from online.test_runner import ingest_filled
 
 SPEC = {"raw": False, "shape": True, "temporal": {"lags_ms": [20, 50, 100]}}
 MS = 1_000_000
@@ -66,18 +68,16 @@ def test_streamed_features_and_probabilities_equal_the_batch(temporal_model: tup
     stats = runner.run(duration_s=30)
     runner.out.close()
     sink.close()
-    assert stats.ended == "end of stream" and stats.dropped == {"non_finite": 3}
+    assert stats.ended == "end of stream" and stats.dropped == {} and stats.lost_peaks_dropped == 0
     t, p, _ = runner.trace_arrays()
     streamed = np.asarray(rows)
 
-    # the batch features, as align computes them, on the samples the stream saw ...
-    w = s.fbg[channels].to_numpy()
-    seen = np.isfinite(w).all(axis=1)
-    batch = compute_stream(s.fbg["t_ns"].to_numpy()[seen], w[seen], SPEC, channels)
-    np.testing.assert_array_equal(t, s.fbg["t_ns"].to_numpy()[seen])
+    # the batch features, as align computes them from ingest's table (short runs
+    # of lost peaks held at the last value), on the samples the stream saw
+    w = ingest_filled(s.fbg, channels)
+    np.testing.assert_array_equal(t, s.fbg["t_ns"].to_numpy())
+    batch = compute_stream(t, w, SPEC, channels)
     assert np.abs(streamed - batch).max() <= 1e-9
-    # ... and on the whole recording, lost peaks included (align keeps those rows)
-    assert np.abs(streamed - compute_stream(s.fbg["t_ns"].to_numpy(), w, SPEC, channels)[seen]).max() <= 1e-9
 
     n_sample = len(sample_feature_names(SPEC, channels))
     temporal = streamed[:, n_sample:]

@@ -48,6 +48,9 @@ class StreamConfig(Section):
     replay_path: str | None = None
     replay_speed: float = Field(default=1.0, ge=0)
     lsl_name: str = "contactguard-fbg"
+    # device time must advance with the runner's own clock: a step backwards, or
+    # one this much beyond the runner's, is a clock jump (a new segment)
+    max_clock_jump_s: float = Field(default=2.0, gt=0)
 
     @field_validator("allow_from")
     @classmethod
@@ -81,6 +84,15 @@ class ThresholdsConfig(Section):
         return self
 
 
+class PlausibilityConfig(Section):
+    """Samples outside the wavelength range the training data saw (stored with
+    the model), widened by ``margin_nm``, are dropped; ``fault_after_samples``
+    of them in a row report the sensor faulty (``/sensor 2``)."""
+
+    margin_nm: float = Field(default=2.0, ge=0)
+    fault_after_samples: int = Field(default=10, ge=1)
+
+
 class SoundConfig(Section):
     """The built-in sonification (WAV render and live playback)."""
 
@@ -107,6 +119,7 @@ class RunnerConfig(Section):
     # state and sensor status are repeated this often besides every change
     status_repeat_s: float = Field(default=1.0, gt=0)
     thresholds: ThresholdsConfig = ThresholdsConfig()
+    plausibility: PlausibilityConfig = PlausibilityConfig()
     sound: SoundConfig = SoundConfig()
     # where `contactguard demo` writes its WAV and plot
     demo_dir: str = "reports/demo"

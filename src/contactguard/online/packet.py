@@ -12,13 +12,13 @@ Little-endian, a 20-byte header then the channel values::
     20     4C|8C       C values, wavelength in nm, in the stream's channel order
 
 A datagram that is shorter or longer than its header says, carries another
-magic or version, another channel count, or a NaN or infinite value, is
-dropped and counted by reason.
+magic or version, or another channel count, is dropped and counted by reason.
+The values themselves (a lost peak's NaN, an implausible wavelength) are the
+detector's to check (:mod:`contactguard.online.guard`).
 """
 
 from __future__ import annotations
 
-import math
 import struct
 
 import numpy as np
@@ -36,8 +36,7 @@ OVERSIZED = 2
 GARBAGE = 3  # wrong magic
 BAD_VERSION = 4
 WRONG_CHANNELS = 5
-NON_FINITE = 6
-REASONS = ("ok", "short", "oversized", "garbage", "bad_version", "wrong_channels", "non_finite")
+REASONS = ("ok", "short", "oversized", "garbage", "bad_version", "wrong_channels")
 
 
 def encode(seq: int, t_ns: int, values: np.ndarray, float64: bool = False) -> bytes:
@@ -86,10 +85,6 @@ class PacketDecoder:
             return SHORT
         if n > expected:
             return OVERSIZED
-        # The sum (Python floats: no numpy overflow warning) is NaN or infinite
-        # iff a value is, or the values are near 1e308, which is garbage too.
-        if not math.isfinite(sum(values.tolist())):
-            return NON_FINITE
         self.values = values
         self.seq = seq
         self.t_ns = t_ns

@@ -10,6 +10,7 @@ silence never means safe.
 
 from __future__ import annotations
 
+import dataclasses
 import threading
 import time
 from collections.abc import Callable
@@ -21,22 +22,46 @@ import numpy as np
 from contactguard.decision import Hysteresis, Thresholds
 from contactguard.online.config import RunnerConfig, ThresholdsConfig
 from contactguard.artifact import ModelArtifact as OnlineModel
+from contactguard.online.guard import IMPLAUSIBLE, LOST, SampleGuard, plausible_range
 from contactguard.online.osc import OscOut
 from contactguard.online.predictor import Predictor, select_predictor
+from contactguard.recordings.config import SourceConfig
+
+# Detector.admit: admitted (<= 0), or dropped (> 0: guard.LOST, guard.IMPLAUSIBLE)
+ADMITTED = 0
+CLOCK_JUMP = -1
+# ingest's default: online and offline hold the same lost peaks
+FILL_NAN_MAX_SAMPLES: int = SourceConfig.model_fields["fill_nan_max_samples"].default
+# /sensor values
+SENSOR_LOST, SENSOR_OK, SENSOR_FAULT = 0, 1, 2
 
 
 class Detector:
     """Raw wavelengths of one sample -> features -> collision probability and state.
 
+    Per sample, :meth:`admit` then :meth:`step`. :meth:`admit` checks the
+    sample (:class:`~contactguard.online.guard.SampleGuard`: lost peaks held
+    as ingest holds them, implausible values refused) and its device time: a
+    step backwards, or one ahead of the caller's clock by more than
+    ``max_clock_jump_ns``, is a clock jump, which starts a new segment
+    (:meth:`reset`, the held values kept). :meth:`step` scores
+    :attr:`sample`.
+
     Per-sample features come from ``dataset.features.make_row_transform``
     (the maps of ``make_transform``, without allocating) with the model's
     spec; the temporal ones (``temporal.lags_ms``) from a
     :class:`~contactguard.dataset.temporal.TemporalWindow` kept here, which
-    equals ``align``'s batch features on the same samples. :meth:`reset`
-    forgets the window and the hysteresis.
+    equals ``align``'s batch features on the same samples.
     """
 
-    def __init__(self, model: OnlineModel, predictor: Predictor, thresholds: Thresholds) -> None:
+    def __init__(
+        self,
+        model: OnlineModel,
+        predictor: Predictor,
+        thresholds: Thresholds,
+        guard: SampleGuard | None = None,
+        max_clock_jump_ns: int = 2_000_000_000,
+    ) -> None:
         from contactguard.dataset.features import as_spec, feature_names, make_row_transform, sample_feature_names, temporal_base
         from contactguard.dataset.temporal import TemporalWindow
 
@@ -44,6 +69,12 @@ class Detector:
         self.model = model
         self.predictor = predictor
         self.thresholds = thresholds
+        self.guard = guard if guard is not None else SampleGuard(len(model.channel_names), None, 0)
+        self._guard_admit = self.guard.admit
+        self.sample = self.guard.sample
+        self.max_clock_jump_ns = int(max_clock_jump_ns)
+        self._last_t: int | None = None
+        self._last_clock = 0
         n_all = len(feature_names(spec, model.channel_names))
         self._n_sample = len(sample_feature_names(spec, model.channel_names))
         # float64 here (the predictor's input may be float32): the row align computes
@@ -62,15 +93,34 @@ class Detector:
         self._features.flags.writeable = False
         self.state = False
 
-    def step(self, values: np.ndarray, t_ns: int) -> float:
-        """Probability for the sample ``values`` (shape (C,), nm) at device time
-        ``t_ns``; updates :attr:`state` and :attr:`features`."""
+    def admit(self, values: np.ndarray, t_ns: int, clock_ns: int) -> int:
+        """Check one sample (``values`` shape (C,), nm, at device time ``t_ns``;
+        ``clock_ns`` the caller's monotonic clock). Returns :data:`ADMITTED`,
+        :data:`CLOCK_JUMP` (admitted, a new segment begun) or a reason it was
+        dropped, > 0 (:data:`LOST`, :data:`IMPLAUSIBLE`)."""
+        code: int = self._guard_admit(values)
+        if code:
+            return code
+        last = self._last_t
+        jumped = last is not None and (t_ns < last or (t_ns - last) - (clock_ns - self._last_clock) > self.max_clock_jump_ns)
+        if jumped:
+            self.reset(keep_held=True)
+        self._last_t = t_ns
+        self._last_clock = clock_ns
+        return CLOCK_JUMP if jumped else ADMITTED
+
+    def step(self, values: np.ndarray, t_ns: int, clock_ns: int | None = None) -> float:
+        """Probability for the sample ``values`` (shape (C,), nm; :attr:`sample`
+        after :meth:`admit`) at device time ``t_ns``; updates :attr:`state` and
+        :attr:`features`. The temporal window runs on device time, as align's;
+        the hysteresis's hold times on ``clock_ns`` (the runner's monotonic
+        clock), or on ``t_ns`` when None (a recording, as evaluation)."""
         self._transform(values)
         if self._window is not None:
             self._window.update(t_ns, self._base)
         self._x[:] = self._row
         p = self._predict()
-        self.state = self._hyst.step(p, t_ns)
+        self.state = self._hyst.step(p, t_ns if clock_ns is None else clock_ns)
         return p
 
     @property
@@ -78,12 +128,17 @@ class Detector:
         """The last sample's feature row (float64, the model's feature order), read-only."""
         return self._features
 
-    def reset(self) -> None:
+    def reset(self, keep_held: bool = False) -> None:
+        """A new segment: hysteresis (state off), temporal window and device
+        clock forgotten; the held lost-peak values too unless ``keep_held``."""
         self._hyst.reset()
         if self._window is not None:
             self._window.reset()
         self._row[:] = 0.0
         self.state = False
+        self._last_t = None
+        if not keep_held:
+            self.guard.reset()
 
 
 def resolve_thresholds(model: OnlineModel, fallback: ThresholdsConfig) -> tuple[Thresholds, str]:
@@ -93,48 +148,65 @@ def resolve_thresholds(model: OnlineModel, fallback: ThresholdsConfig) -> tuple[
     return Thresholds(on=fallback.on, off=fallback.off, min_hold_s=fallback.min_hold_s), "runner.thresholds (the model has none)"
 
 
-def build_detector(model: OnlineModel, cfg: RunnerConfig) -> tuple[Detector, list[str]]:
+def build_detector(model: OnlineModel, cfg: RunnerConfig, fill_nan_max_samples: int = FILL_NAN_MAX_SAMPLES) -> tuple[Detector, list[str]]:
+    """The detector for ``model`` with ``cfg``; lost peaks are held for up to
+    ``fill_nan_max_samples`` samples, ingest's ``source.fill_nan_max_samples``."""
+    where = model.uri + (f" version {model.version}" if model.version else "")
+    range_nm = plausible_range(model.meta.wavelength_range_nm, model.channel_names, cfg.plausibility.margin_nm, where)
+    guard = SampleGuard(len(model.channel_names), range_nm, fill_nan_max_samples)
     selection = select_predictor(model.onnx_bytes, len(model.feature_columns), cfg.predictor)
     thresholds, whose = resolve_thresholds(model, cfg.thresholds)
     notes = [*selection.notes, f"thresholds on={thresholds.on} off={thresholds.off} min_hold_s={thresholds.min_hold_s} ({whose})"]
-    return Detector(model, selection.predictor, thresholds), notes
+    if range_nm is None:
+        notes.append("plausibility: the model's metadata has no wavelength_range_nm (trained before it was recorded): only infinite values are refused")
+    else:
+        notes.append(f"plausibility: the training data's wavelength range +- {cfg.plausibility.margin_nm:g} nm per channel")
+    notes.append(f"lost peaks held for up to {fill_nan_max_samples} samples (source.fill_nan_max_samples)")
+    detector = Detector(model, selection.predictor, thresholds, guard, int(cfg.stream.max_clock_jump_s * 1e9))
+    return detector, notes
 
 
 @dataclass
 class RunStats:
+    """The runner's counts, printed as one JSON line however it stops (docs/online.md)."""
+
     received: int = 0
     dropped: dict[str, int] = field(default_factory=dict)
+    seq_missing: int = 0
+    duplicates_dropped: int = 0
+    reordered_dropped: int = 0
+    seq_restarts: int = 0
+    lost_peaks_dropped: int = 0
+    implausible_dropped: int = 0
+    clock_jumps: int = 0
     sensor_lost_events: int = 0
+    sensor_fault_events: int = 0
     state_changes: int = 0
     osc_sent: int = 0
     osc_send_errors: int = 0
     duration_s: float = 0.0
-    seq_missing: int = 0
     ended: str = ""
 
     def to_dict(self) -> dict[str, Any]:
-        return {
-            "received": self.received,
-            "dropped": dict(self.dropped),
-            "dropped_total": sum(self.dropped.values()),
-            "seq_missing": self.seq_missing,
-            "sensor_lost_events": self.sensor_lost_events,
-            "state_changes": self.state_changes,
-            "osc_sent": self.osc_sent,
-            "osc_send_errors": self.osc_send_errors,
-            "duration_s": round(self.duration_s, 3),
-            "ended": self.ended,
-        }
+        d = dataclasses.asdict(self)
+        d["dropped_total"] = sum(self.dropped.values())
+        d["duration_s"] = round(self.duration_s, 3)
+        return d
 
 
 class Runner:
     """Drives ``source`` -> ``detector`` -> ``out`` until stopped.
 
+    Every timer (hold times, the sensor watchdog, heartbeat and status) runs
+    on the runner's own clock, ``time.monotonic_ns``; a live source's device
+    time is only checked (:meth:`Detector.admit`). A replay (a source with
+    ``live = False``) is its own clock, as evaluation steps it.
+
     ``trace``: keep (t_ns, probability, state) of every sample (replay tests,
     benchmarks). ``timing``: keep the time of :meth:`Detector.step` per sample
     in ns (features, temporal window, model, hysteresis).
-    ``on_update(p, state, sensor_ok)``: called per sample and on sensor loss
-    (live audio).
+    ``on_update(p, state, sensor_ok)``: called per sample and when the sensor
+    is lost or faulty (live audio).
     """
 
     def __init__(
@@ -154,6 +226,7 @@ class Runner:
         self.timeout_ns = int(cfg.sensor_timeout_s * 1e9)
         self.heartbeat_ns = int(1e9 / cfg.heartbeat_hz)
         self.status_ns = int(cfg.status_repeat_s * 1e9)
+        self.fault_after = cfg.plausibility.fault_after_samples
         self.trace = trace
         self.trace_t: list[int] = []
         self.trace_p: list[float] = []
@@ -161,109 +234,152 @@ class Runner:
         self.timing = timing
         self.step_ns: list[int] = []
         self.on_update = on_update
-        self.sensor_ok = False
+        self.sensor = SENSOR_LOST
         self.stop_event = threading.Event()
         self.stats = RunStats()
         self.ready = threading.Event()
+        self._start_ns = time.monotonic_ns()
 
     def stop(self) -> None:
+        """Stop at the next heartbeat tick (safe from a signal handler or another thread)."""
         self.stop_event.set()
 
+    def snapshot(self) -> RunStats:
+        """:attr:`stats` with the source's and the OSC output's counts as they are now."""
+        stats, src, out = self.stats, self.source, self.out
+        stats.duration_s = (time.monotonic_ns() - self._start_ns) / 1e9
+        stats.received = src.received
+        stats.dropped = dict(src.drops)
+        stats.seq_missing = getattr(src, "seq_missing", 0)
+        stats.duplicates_dropped = getattr(src, "duplicates_dropped", 0)
+        stats.reordered_dropped = getattr(src, "reordered_dropped", 0)
+        stats.seq_restarts = getattr(src, "seq_restarts", 0)
+        stats.osc_sent = out.sent
+        stats.osc_send_errors = out.send_errors
+        return stats
+
     def run(self, duration_s: float | None = None, max_samples: int | None = None) -> RunStats:
-        """Run until ``stop()``, ``duration_s``, ``max_samples`` or the end of the stream."""
+        """Run until ``stop()``, ``duration_s``, ``max_samples`` or the end of the stream.
+
+        However it ends (an exception such as KeyboardInterrupt included), the
+        counts are filled in :attr:`stats` and the sensor is reported lost
+        (``/sensor 0``): the silence after is not "safe".
+        """
         det, src, out = self.detector, self.source, self.out
         clock = time.monotonic_ns
         perf = time.perf_counter_ns
-        step = det.step
+        admit, step, sample = det.admit, det.step, det.sample
+        live = getattr(src, "live", True)
         send_p, send_state, send_sensor, send_hb = (out.sender(m) for m in ("probability", "state", "sensor", "heartbeat"))
         trace, timing, on_update = self.trace, self.timing, self.on_update
         tt, tp, ts, step_ns = self.trace_t, self.trace_p, self.trace_state, self.step_ns
-        timeout_ns, hb_ns, status_ns = self.timeout_ns, self.heartbeat_ns, self.status_ns
+        timeout_ns, hb_ns, status_ns, fault_after = self.timeout_ns, self.heartbeat_ns, self.status_ns, self.fault_after
         stats = self.stats
-        start = clock()
+        start = self._start_ns = clock()
         end = start + int(duration_s * 1e9) if duration_s is not None else None
         limit = max_samples if max_samples is not None else -1
         next_hb = next_status = start
         hb = 0
-        last_rx = start
-        sensor_ok = False
+        last_ok = last_any = start  # the last admitted sample, the last sample of any kind
+        sensor = SENSOR_LOST
+        bad_run = 0  # implausible samples in a row
         state = int(det.state)
-        send_sensor(0)
+        send_sensor(SENSOR_LOST)
         self.ready.set()
         n = 0
-        while True:
-            now = clock()
-            if now >= next_hb:
-                send_hb(hb)
-                hb += 1
-                next_hb += hb_ns
-                if next_hb <= now:
-                    next_hb = now + hb_ns
-                if self.stop_event.is_set():
-                    stats.ended = "stopped"
-                    break
-                if end is not None and now >= end:
-                    stats.ended = "duration"
-                    break
-            if now >= next_status:
-                send_state(state)
-                send_sensor(int(sensor_ok))
-                next_status = now + status_ns
-            deadline = next_hb if next_hb < next_status else next_status
-            if sensor_ok:
-                lost_at = last_rx + timeout_ns
-                if now >= lost_at:
-                    sensor_ok = self.sensor_ok = False
-                    send_sensor(0)
-                    stats.sensor_lost_events += 1
+        try:
+            while True:
+                now = clock()
+                if now >= next_hb:
+                    send_hb(hb)
+                    hb += 1
+                    next_hb += hb_ns
+                    if next_hb <= now:
+                        next_hb = now + hb_ns
+                    if self.stop_event.is_set():
+                        stats.ended = "stopped"
+                        break
+                    if end is not None and now >= end:
+                        stats.ended = "duration"
+                        break
+                if now >= next_status:
+                    send_state(state)
+                    send_sensor(sensor)
+                    next_status = now + status_ns
+                deadline = next_hb if next_hb < next_status else next_status
+                if sensor != SENSOR_LOST:
+                    # ok: lost when no admitted sample came in time; faulty: when none of any kind did
+                    lost_at = (last_ok if sensor == SENSOR_OK else last_any) + timeout_ns
+                    if now >= lost_at:
+                        sensor = self.sensor = SENSOR_LOST
+                        send_sensor(SENSOR_LOST)
+                        stats.sensor_lost_events += 1
+                        if on_update is not None:
+                            on_update(0.0, bool(state), False)
+                    elif lost_at < deadline:
+                        deadline = lost_at
+                r = src.receive((deadline - now) / 1e9)
+                if r == 1:
+                    now = last_any = clock()
+                    t_ns = src.t_ns
+                    code = admit(src.values, t_ns, now if live else t_ns)
+                    if code > 0:
+                        if code == IMPLAUSIBLE:
+                            stats.implausible_dropped += 1
+                            bad_run += 1
+                            if bad_run >= fault_after and sensor != SENSOR_FAULT:
+                                sensor = self.sensor = SENSOR_FAULT
+                                send_sensor(SENSOR_FAULT)
+                                stats.sensor_fault_events += 1
+                                if on_update is not None:
+                                    on_update(0.0, bool(state), False)
+                        elif code == LOST:
+                            stats.lost_peaks_dropped += 1
+                        continue
+                    bad_run = 0
+                    last_ok = now
+                    if code == CLOCK_JUMP:
+                        # a new segment: the sound engine hears the fault, then the sensor ok again
+                        stats.clock_jumps += 1
+                        send_sensor(SENSOR_FAULT)
+                        sensor = SENSOR_FAULT
+                    if sensor != SENSOR_OK:
+                        sensor = self.sensor = SENSOR_OK
+                        send_sensor(SENSOR_OK)
+                    if timing:
+                        t0 = perf()
+                        p = step(sample, t_ns, now if live else None)
+                        step_ns.append(perf() - t0)
+                    else:
+                        p = step(sample, t_ns, now if live else None)
+                    s = int(det.state)
+                    send_p(p)
+                    if s != state:
+                        state = s
+                        send_state(s)
+                        stats.state_changes += 1
+                    if trace:
+                        tt.append(t_ns)
+                        tp.append(p)
+                        ts.append(s)
                     if on_update is not None:
-                        on_update(0.0, bool(state), False)
-                elif lost_at < deadline:
-                    deadline = lost_at
-            r = src.receive((deadline - now) / 1e9)
-            if r == 1:
-                last_rx = clock()
-                if not sensor_ok:
-                    sensor_ok = self.sensor_ok = True
-                    send_sensor(1)
-                if timing:
-                    t0 = perf()
-                    p = step(src.values, src.t_ns)
-                    step_ns.append(perf() - t0)
-                else:
-                    p = step(src.values, src.t_ns)
-                s = int(det.state)
-                send_p(p)
-                if s != state:
-                    state = s
-                    send_state(s)
-                    stats.state_changes += 1
-                if trace:
-                    tt.append(src.t_ns)
-                    tp.append(p)
-                    ts.append(s)
+                        on_update(p, bool(s), True)
+                    n += 1
+                    if n == limit:
+                        stats.ended = "max_samples"
+                        break
+                elif r < 0:
+                    stats.ended = "end of stream"
+                    break
+        finally:
+            # nothing more will come: say so, so that the silence after is not "safe"
+            if sensor != SENSOR_LOST:
+                self.sensor = SENSOR_LOST
+                send_sensor(SENSOR_LOST)
                 if on_update is not None:
-                    on_update(p, bool(s), True)
-                n += 1
-                if n == limit:
-                    stats.ended = "max_samples"
-                    break
-            elif r < 0:
-                stats.ended = "end of stream"
-                # nothing more will come: say so, so that the silence after is not "safe"
-                if sensor_ok:
-                    sensor_ok = self.sensor_ok = False
-                    send_sensor(0)
-                    if on_update is not None:
-                        on_update(0.0, bool(state), False)
-                break
-        det.state = bool(state)
-        stats.duration_s = (clock() - start) / 1e9
-        stats.received = src.received
-        stats.dropped = dict(src.drops)
-        stats.seq_missing = getattr(src, "seq_missing", 0)
-        stats.osc_sent = out.sent
-        stats.osc_send_errors = out.send_errors
+                    on_update(0.0, bool(state), False)
+            det.state = bool(state)
+            self.snapshot()
         return stats
 
     def trace_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -274,10 +390,10 @@ class Runner:
         )
 
 
-
 def replay_trace(detector: Detector, session: Any) -> Any:
     """A recorded session through ``detector`` as fast as possible, as the runner
-    would see it live (NaN samples dropped): a :class:`~contactguard.online.sound.Trace`."""
+    replays it (lost peaks held or dropped, implausible samples dropped, the
+    recording its own clock): a :class:`~contactguard.online.sound.Trace`."""
     from contactguard.online.sound import Trace
     from contactguard.online.sources import ReplaySource
 
@@ -287,8 +403,8 @@ def replay_trace(detector: Detector, session: Any) -> Any:
     p: list[float] = []
     s: list[int] = []
     while (r := src.receive(0.0)) >= 0:
-        if r:
-            p.append(detector.step(src.values, src.t_ns))
+        if r and detector.admit(src.values, src.t_ns, src.t_ns) <= 0:
+            p.append(detector.step(detector.sample, src.t_ns))
             t.append(src.t_ns)
             s.append(int(detector.state))
     all_t = session.fbg["t_ns"].to_numpy(dtype=np.int64)

@@ -5,13 +5,14 @@ Every source has one method, ``receive(timeout_s)``: 1 when a sample is ready
 (``values``, shape (C,), ``t_ns`` and ``seq`` hold it until the next call), 0
 when nothing valid came in time, -1 when the stream has ended. A bad packet is
 never an exception: it is dropped, counted by reason in ``drops``, and
-``receive`` returns 0.
+``receive`` returns 0. The values are passed on as they came, NaN (a lost
+peak) and implausible ones included: the detector checks them
+(:mod:`contactguard.online.guard`), so that every source treats them alike.
 """
 
 from __future__ import annotations
 
 import importlib
-import math
 import socket
 import time
 from collections import Counter
@@ -67,10 +68,24 @@ def _bind(host: str, port: int, what: str) -> socket.socket:
     return sock
 
 
+# this many packets in a row behind the last accepted sequence number: the
+# sender restarted its numbering (one stray old packet is only dropped)
+SEQ_RESTART_AFTER = 3
+
+
 class UdpSource:
-    """The binary packet of :mod:`contactguard.online.packet` on ``host:port``."""
+    """The binary packet of :mod:`contactguard.online.packet` on ``host:port``.
+
+    A packet whose sequence number equals the last accepted one is dropped
+    (``duplicates_dropped``), one behind it (modulo 2^32) too
+    (``reordered_dropped``); :data:`SEQ_RESTART_AFTER` behind in a row are
+    taken as a sender that restarted its numbering (``seq_restarts``): the
+    last of them is accepted and the numbering followed from there. Gaps
+    count as ``seq_missing``.
+    """
 
     channel_names = None
+    live = True
 
     def __init__(self, host: str, port: int, n_channels: int, allow_from: list[str] | tuple[str, ...] = ()) -> None:
         self.sock = _bind(host, port, "udp source")
@@ -84,7 +99,10 @@ class UdpSource:
         self.seq = 0
         self.received = 0
         self.seq_missing = 0  # packets never seen, from gaps in the sequence numbers
-        self.seq_reordered = 0
+        self.duplicates_dropped = 0
+        self.reordered_dropped = 0
+        self.seq_restarts = 0
+        self._behind = 0
         self._last_seq: int | None = None
 
     @property
@@ -109,17 +127,25 @@ class UdpSource:
         if code:
             self._counts[code] += 1
             return 0
-        self.values = dec.values
-        self.t_ns = dec.t_ns
         seq = dec.seq
         last = self._last_seq
         if last is not None:
             gap = (seq - last - 1) & 0xFFFFFFFF
+            if gap == 0xFFFFFFFF:  # seq == last
+                self.duplicates_dropped += 1
+                return 0
             if gap >= 0x80000000:
-                self.seq_reordered += 1
+                self._behind += 1
+                if self._behind < SEQ_RESTART_AFTER:
+                    self.reordered_dropped += 1
+                    return 0
+                self.seq_restarts += 1  # the ones before it stay counted as reordered
             else:
                 self.seq_missing += gap
+        self._behind = 0
         self._last_seq = seq
+        self.values = dec.values
+        self.t_ns = dec.t_ns
         self.seq = seq
         self.received += 1
         return 1
@@ -135,6 +161,7 @@ class OscSource:
     """
 
     channel_names = None
+    live = True
 
     def __init__(self, host: str, port: int, n_channels: int, address: str = "/contactguard/fbg", allow_from: list[str] | tuple[str, ...] = ()) -> None:
         from pythonosc.osc_message import OscMessage
@@ -176,9 +203,6 @@ class OscSource:
         for i, x in enumerate(params):
             if type(x) is not float and type(x) is not int:
                 self.drops["bad_type"] += 1
-                return 0
-            if not math.isfinite(x):
-                self.drops["non_finite"] += 1
                 return 0
             v[i] = x
         self.t_ns = time.monotonic_ns()
@@ -243,7 +267,10 @@ def manifest_row(path: Path, source: SourceConfig) -> tuple[str, dict[str, str]]
 
 class ReplaySource:
     """A recorded session's FBG samples, at ``speed`` times real speed (0: as
-    fast as possible). NaN samples are dropped and counted, as live."""
+    fast as possible), lost peaks (NaN) included, as live. Not live: the
+    recording's own time is the runner's clock."""
+
+    live = False
 
     def __init__(self, session: Session, speed: float = 1.0) -> None:
         self.channel_names = list(session.meta.channel_names)
@@ -251,7 +278,6 @@ class ReplaySource:
         self.session_id = session.meta.session_id
         self._t = fbg["t_ns"].to_numpy(dtype=np.int64)
         self._v = np.ascontiguousarray(fbg[self.channel_names].to_numpy(dtype=np.float64))
-        self._finite = np.isfinite(self._v).all(axis=1)
         self.speed = float(speed)
         self._i = 0
         self._start_ns: int | None = None
@@ -280,9 +306,6 @@ class ReplaySource:
             if wait_s > 0:
                 time.sleep(wait_s)
         self._i = i + 1
-        if not self._finite[i]:
-            self.drops["non_finite"] += 1
-            return 0
         self.values = self._v[i]
         self.t_ns = int(self._t[i])
         self.seq = i
@@ -300,11 +323,13 @@ class LslSource:
     strings); its channel labels (``desc/channels/channel/label``, one per
     channel or none) are its layout, ``channel_names``; a stream without labels
     must carry ``n_channels`` channels (``runner.stream.channel_names``).
-    ``t_ns`` is the sample's LSL timestamp (the sender's clock) in ns. A sample
-    holding NaN or inf is dropped and counted (``non_finite``); LSL itself
-    refuses a sample of the wrong length at the sender. A sender lost for good
+    ``t_ns`` is the sample's LSL timestamp (the sender's clock) in ns. NaN and
+    inf are passed on to the detector's checks; LSL itself refuses a sample
+    of the wrong length at the sender. A sender lost for good
     (one LSL cannot recover) ends the stream: ``receive`` returns -1.
     """
+
+    live = True
 
     def __init__(self, name: str, n_channels: int, resolve_timeout_s: float = 5.0) -> None:
         try:
@@ -377,11 +402,7 @@ class LslSource:
             return -1
         if sample is None:
             return 0
-        v = np.asarray(sample, dtype=np.float64)
-        if not np.isfinite(v).all():
-            self.drops["non_finite"] += 1
-            return 0
-        self.values = v
+        self.values = np.asarray(sample, dtype=np.float64)
         self.t_ns = round(ts * 1e9)
         self.seq += 1
         self.received += 1
