@@ -43,7 +43,8 @@ def test_run_replays_a_session_and_reports_its_counts(tiny_model: TinyModel, csv
     )
     assert res.exit_code == 0, res.output
     stats = json.loads(res.stdout.strip().splitlines()[-1])
-    assert stats["received"] == 600 - 3 and stats["dropped"] == {"non_finite": 3} and stats["ended"] == "end of stream"
+    # the 3 lost peaks are held, as ingest holds them
+    assert stats["received"] == 600 and stats["dropped"] == {} and stats["lost_peaks_dropped"] == 0 and stats["ended"] == "end of stream"
 
 
 def test_run_refuses_a_model_of_another_layout_in_one_line(tiny_model: TinyModel, csv_session: Path, tmp_path: Path) -> None:
@@ -208,3 +209,66 @@ def test_no_champion_says_to_promote_a_version(registry: str, tmp_path: Path) ->
         client.set_registered_model_alias("cg-test", "champion", "1")
     line = _one_error_line(out)
     assert "models:/cg-test@champion" in line and "contactguard promote VERSION" in line and "evaluate stage" not in line
+
+
+@pytest.mark.parametrize(("signum", "exit_code", "ended"), [(2, 0, "interrupted"), (15, 143, "terminated")], ids=["SIGINT", "SIGTERM"])
+def test_a_stopped_runner_reports_the_sensor_lost_and_prints_its_counts(
+    tiny_model: TinyModel, tmp_path: Path, signum: int, exit_code: int, ended: str
+) -> None:
+    """Given a runner receiving a stream, when it gets Ctrl-C (SIGINT) or
+    SIGTERM, then its last /sensor is 0, it prints the full JSON line of its
+    counts and exits 0 or 143."""
+    import socket
+    import threading
+    import time
+
+    from contactguard.online import packet
+    from online.test_runner import Receiver
+
+    receiver = Receiver()
+    port = free_udp_port()
+    proc = subprocess.Popen(
+        [sys.executable, "-c", "from contactguard.cli import main; main()", "run", "--port", str(port),
+         "--model", str(tiny_model.folder), "--osc-port", str(receiver.port)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path,
+    )
+    sent = [0]
+    sending = threading.Event()
+    sending.set()
+
+    def send() -> None:  # 1 kHz until the runner has gone: it is stopped mid-stream
+        tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        values = np.full(9, 1550.0)
+        while sending.is_set():
+            tx.sendto(packet.encode(sent[0], time.monotonic_ns(), values), ("127.0.0.1", port))
+            sent[0] += 1
+            time.sleep(0.001)
+        tx.close()
+
+    sender = threading.Thread(target=send, daemon=True)
+    try:
+        assert proc.stderr is not None
+        while "listening:" not in (line := proc.stderr.readline()):
+            assert line, "the runner exited before listening"
+        sender.start()
+        from online.test_runner import _wait_for
+
+        assert _wait_for(lambda: len(receiver.values("probability")) >= 200, 10.0)
+        assert receiver.values("sensor")[-1] == 1
+        proc.send_signal(signum)
+        stdout, stderr = proc.communicate(timeout=30)
+    finally:
+        sending.clear()
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+        sender.join(2)
+    assert proc.returncode == exit_code, stderr
+    assert "Traceback" not in stderr
+    stats = json.loads(stdout.strip().splitlines()[-1])
+    assert stats["ended"] == ended
+    assert 200 <= stats["received"] <= sent[0] and stats["osc_sent"] > stats["received"]
+    for key in ("dropped", "seq_missing", "duplicates_dropped", "reordered_dropped", "lost_peaks_dropped", "implausible_dropped", "clock_jumps", "sensor_lost_events", "duration_s"):
+        assert key in stats, key
+    assert _wait_for(lambda: receiver.values("sensor")[-1:] == [0], 2.0)
+    receiver.close()

@@ -82,7 +82,10 @@ def format_user_error(err: ContactguardError) -> str:
 
 def main() -> None:
     try:
-        app(standalone_mode=False)
+        # without standalone mode click returns a typer.Exit's code instead of exiting with it
+        code = app(standalone_mode=False)
+        if isinstance(code, int) and code:
+            sys.exit(code)
     except ContactguardError as err:
         typer.echo(format_user_error(err), err=True)
         sys.exit(2)

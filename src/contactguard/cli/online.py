@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -44,8 +46,41 @@ def _load(cfg: Any, tracking_uri: str | None) -> tuple[Any, Any, list[str]]:
 
     model = check_features(artifact.load(cfg.model_uri, tracking_uri))
     require_stream_inputs(model, f"runner.stream.kind={cfg.stream.kind}")
-    detector, notes = build_detector(model, cfg)
+    source = _source()
+    # lost peaks are held online as ingest held them for training
+    detector, notes = build_detector(model, cfg, *([source.fill_nan_max_samples] if source is not None else []))
     return model, detector, notes
+
+
+# exit statuses of `contactguard run` stopped by a signal (docs/online.md)
+EXIT_INTERRUPTED = 0  # Ctrl-C (SIGINT): the operator's way to stop it
+EXIT_TERMINATED = 143  # SIGTERM: 128 + 15, as a shell reports a terminated process
+
+
+@contextmanager
+def _stop_on_signals(runner: Any) -> Iterator[dict[str, int]]:
+    """While in the block, SIGINT and SIGTERM stop ``runner`` at its next tick
+    (no KeyboardInterrupt in the middle of a send), so that it reports the
+    sensor lost and its counts; the dict then names the signal that stopped
+    it. The previous handlers are put back after."""
+    import signal
+    import threading
+
+    got: dict[str, int] = {}
+
+    def handler(signum: int, _frame: Any) -> None:
+        got["signal"] = signum
+        runner.stop()
+
+    if threading.current_thread() is not threading.main_thread():  # only the main thread gets signals
+        yield got
+        return
+    previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield got
+    finally:
+        for sig, h in previous.items():
+            signal.signal(sig, h)
 
 
 def register(app: typer.Typer) -> None:
@@ -65,6 +100,8 @@ def register(app: typer.Typer) -> None:
         play: Annotated[bool, typer.Option(help="also play the built-in sound live (needs sounddevice)")] = False,
     ) -> None:
         """Stream FBG samples through the champion model and send OSC (Ctrl-C stops)."""
+        import signal
+
         from rich.console import Console
 
         from contactguard.online.model import RECORDING_LAYOUT_FIX, check_layout
@@ -119,17 +156,26 @@ def register(app: typer.Typer) -> None:
             player.open()
         runner = Runner(detector, src, out, cfg, on_update=player.update if player else None)
         console.print(f"listening: {where}; OSC to {cfg.osc.host}:{cfg.osc.port}{cfg.osc.prefix}/...")
+        stopped_by: dict[str, int] = {}
         try:
-            stats = runner.run(duration_s=duration)
-        except KeyboardInterrupt:
+            with _stop_on_signals(runner) as stopped_by:
+                stats = runner.run(duration_s=duration)
+        except KeyboardInterrupt:  # no handler (not the main thread); run() filled the counts
             stats = runner.stats
-            stats.ended = "interrupted"
+            stopped_by["signal"] = signal.SIGINT
         finally:
             src.close()
             out.close()
             if player:
                 player.close()
+        code = 0
+        if stopped_by.get("signal") == signal.SIGTERM:
+            stats.ended, code = "terminated", EXIT_TERMINATED
+        elif "signal" in stopped_by:
+            stats.ended, code = "interrupted", EXIT_INTERRUPTED
         typer.echo(json.dumps(stats.to_dict()))
+        if code:
+            raise typer.Exit(code)
 
     @app.command("sonify")
     def sonify(
