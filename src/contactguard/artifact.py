@@ -119,7 +119,7 @@ def write_model(
     return written
 
 
-def session(onnx: bytes | Any, n_threads: int = 1) -> Any:
+def session(onnx: bytes | Any, n_threads: int = 1, where: str = "ONNX model") -> Any:
     """An ONNX Runtime session on the CPU for a model (bytes or ``onnx.ModelProto``).
 
     Sequential, ``n_threads`` intra-op threads, no spinning: the cores are shared
@@ -137,7 +137,8 @@ def session(onnx: bytes | Any, n_threads: int = 1) -> Any:
     try:
         return ort.InferenceSession(bytes(data), so, providers=["CPUExecutionProvider"])
     except Exception as err:  # onnxruntime raises its own untyped errors on a bad model
-        raise ModelError(f"ONNX model cannot be loaded by ONNX Runtime ({str(err).splitlines()[0][:200]}); re-export it") from None
+        first = str(err).splitlines()[0][:200] if str(err) else err.__class__.__name__
+        raise ModelError(f"{where}: ONNX Runtime refuses it ({first}); re-export it (re-run the train stage) or use another model") from None
 
 
 class OnnxProbabilities:
@@ -146,7 +147,7 @@ class OnnxProbabilities:
 
     def __init__(self, onnx_bytes: bytes, where: str, n_threads: int = 1) -> None:
         self.where = where
-        self._session = session(onnx_bytes, n_threads)
+        self._session = session(onnx_bytes, n_threads, where)
         inputs = self._session.get_inputs()
         if len(inputs) != 1:
             raise ModelError(f"{where}: expected one input, found {len(inputs)}")
@@ -187,6 +188,8 @@ class ModelArtifact:
     version: str | None = None
     tags: dict[str, str] = field(default_factory=dict)
     n_threads: int = 1
+    # how errors name the ONNX file of a registered version (a folder's is its path)
+    location: str | None = None
     _predict: OnnxProbabilities | None = field(default=None, repr=False)
 
     @property
@@ -224,7 +227,7 @@ class ModelArtifact:
     def predict(self) -> OnnxProbabilities:
         """P(collision) for a feature matrix (ONNX Runtime, built on first use)."""
         if self._predict is None:
-            self._predict = OnnxProbabilities(self.onnx_bytes, str(self.onnx_path or self.uri), self.n_threads)
+            self._predict = OnnxProbabilities(self.onnx_bytes, str(self.onnx_path or self.location or self.uri), self.n_threads)
         return self._predict
 
     def probabilities(self, table: pd.DataFrame) -> np.ndarray:
@@ -330,12 +333,18 @@ def _from_registry(uri: str, tracking_uri: str | None, n_threads: int) -> ModelA
             )
         except (MlflowException, OSError) as err:
             raise RegistryError(f"model {name} version {mv.version}: artifacts cannot be downloaded ({err.__class__.__name__}: {str(err).splitlines()[0] if str(err) else ''})") from None
-        mlmodel = _read_mlmodel(local / "MLmodel", uri)
+        version = f"model {name} version {mv.version}"
+        fix = "re-register it (dvc repro) or use another version ('contactguard models' lists them)"
+        mlmodel = _read_mlmodel(local / "MLmodel", f"{version} ({mv.source})", fix)
         onnx_rel = (mlmodel.get("flavors", {}).get("onnx", {}) or {}).get("data")
         if not onnx_rel:
-            raise ModelError(f"model {name} version {mv.version}: not an ONNX model (no onnx flavor in MLmodel); log it with mlflow.onnx.log_model")
-        data = (local / onnx_rel).read_bytes()
-    what = f"model {name} version {mv.version} ({onnx_rel})"
+            raise ModelError(f"{version}: not an ONNX model (no onnx flavor in MLmodel); log it with mlflow.onnx.log_model")
+        try:
+            data = (local / onnx_rel).read_bytes()
+        except OSError as err:  # deleted from the artifact store (the download skips what is not there)
+            why = "missing" if isinstance(err, FileNotFoundError) else (err.strerror or err.__class__.__name__)
+            raise ModelError(f"{version}: its artifact {onnx_rel} is {why} in the registry's store ({mv.source}/{onnx_rel}); {fix}") from None
+    what = f"{version} ({onnx_rel})"
     _verify(data, str(recorded), what, "its onnx_sha256 tag")
     raw = mlmodel.get("metadata") or {}
     meta = ModelMetadata.from_dict(raw, f"model {uri} (MLmodel metadata)")
@@ -344,17 +353,25 @@ def _from_registry(uri: str, tracking_uri: str | None, n_threads: int) -> ModelA
     for key in ("channel_names", "features"):
         if key not in raw:
             raise ModelError(f"model {uri}: metadata lacks {key}; re-run the train stage that wrote it")
-    return _check_features(ModelArtifact(uri, data, raw, meta, version=str(mv.version), tags=tags, n_threads=n_threads))
+    return _check_features(ModelArtifact(uri, data, raw, meta, version=str(mv.version), tags=tags, n_threads=n_threads, location=what))
 
 
-def _read_mlmodel(path: Path, uri: str) -> dict[str, Any]:
+def _read_mlmodel(path: Path, where: str, fix: str) -> dict[str, Any]:
+    """The MLmodel file's mapping; ``where`` names the version and its artifact location in errors."""
     import yaml
 
     if not path.exists():
-        raise ModelError(f"model {uri}: no MLmodel file in its artifacts; log it with mlflow.onnx.log_model")
-    data = yaml.safe_load(path.read_text())
+        raise ModelError(f"{where}: no MLmodel file in its artifacts; log it with mlflow.onnx.log_model")
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        at = f" (line {mark.line + 1})" if mark is not None else ""
+        raise ModelError(f"{where}: its MLmodel file is not valid YAML{at}; {fix}") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise ModelError(f"{where}: its MLmodel file cannot be read ({err.__class__.__name__}); {fix}") from None
     if not isinstance(data, dict):
-        raise ModelError(f"model {uri}: MLmodel is not a mapping")
+        raise ModelError(f"{where}: MLmodel is not a mapping; {fix}")
     meta = data.get("metadata")
     # Metadata values logged as JSON text come back as strings.
     if isinstance(meta, dict):

@@ -118,3 +118,78 @@ def test_asking_for_what_is_not_there_is_one_line_saying_what_to_do(registry_uri
         artifact.load(f"models:/{NAME}@champion", registry_uri)
     with pytest.raises(RegistryError, match="not usable"):
         registry.promote(client, NAME, "1", alias="latest", reason="x", by="pytest")
+
+
+def _one_line(err: pytest.ExceptionInfo[BaseException]) -> str:
+    msg = str(err.value)
+    assert "\n" not in msg and "Traceback" not in msg
+    return msg
+
+
+def test_a_version_whose_onnx_artifact_was_deleted_is_one_line_naming_it(registry_uri: str, make_model: Callable, tmp_path: Path) -> None:
+    """Given a registered version whose model.onnx was deleted from the store,
+    loading it names the version and the file instead of a FileNotFoundError."""
+    reg = register(registry_uri, make_model()[0])
+    next((tmp_path / "mlartifacts").rglob("model.onnx")).unlink()
+    with pytest.raises(ModelError) as err:
+        artifact.load(f"models:/{NAME}/{reg.version}", registry_uri)
+    msg = _one_line(err)
+    assert f"model {NAME} version {reg.version}" in msg and "model.onnx is missing" in msg and "re-register" in msg
+
+
+def test_a_version_whose_mlmodel_is_not_yaml_is_one_line_naming_it(registry_uri: str, make_model: Callable, tmp_path: Path) -> None:
+    reg = register(registry_uri, make_model()[0])
+    next((tmp_path / "mlartifacts").rglob("MLmodel")).write_text("flavors: {onnx: [unclosed\n  data: model.onnx\n")
+    with pytest.raises(ModelError) as err:
+        artifact.load(f"models:/{NAME}/{reg.version}", registry_uri)
+    msg = _one_line(err)
+    assert f"model {NAME} version {reg.version}" in msg and "MLmodel file is not valid YAML (line" in msg
+
+
+def _refused_onnx() -> bytes:
+    """A well-formed ONNX model (onnx.checker accepts it) that ONNX Runtime refuses: an op no runtime knows."""
+    import onnx
+    from onnx import TensorProto, helper
+
+    node = helper.make_node("NoSuchOp", ["input"], ["probabilities"], domain="com.example")
+    graph = helper.make_graph(
+        [node], "refused",
+        [helper.make_tensor_value_info("input", TensorProto.FLOAT, [None, 4])],
+        [helper.make_tensor_value_info("probabilities", TensorProto.FLOAT, [None, 2])],
+    )
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17), helper.make_opsetid("com.example", 1)])
+    onnx.checker.check_model(model)
+    return model.SerializeToString()
+
+
+def test_an_onnx_file_onnx_runtime_refuses_is_one_line_naming_the_file(registry_uri: str, make_model: Callable, tmp_path: Path) -> None:
+    """Given a valid ONNX that ONNX Runtime refuses, in a folder and as a
+    registered version (its sha256 recorded, so it passes verification),
+    the message names the file and the version."""
+    import dataclasses
+    import hashlib
+
+    import yaml
+
+    folder = make_model()[0]
+    reg = register(registry_uri, folder)
+    bad = _refused_onnx()
+    meta = artifact.read_metadata(folder)
+    artifact.write_model(folder, bad, dataclasses.replace(meta, onnx_sha256=""))
+    with pytest.raises(ModelError) as err:
+        artifact.load(folder)
+    msg = _one_line(err)
+    assert str(folder / "model.onnx") in msg and "ONNX Runtime refuses it" in msg
+
+    stored = next((tmp_path / "mlartifacts").rglob("model.onnx"))
+    stored.write_bytes(bad)
+    sha = hashlib.sha256(bad).hexdigest()
+    mlmodel_path = stored.parent / "MLmodel"
+    mlmodel = yaml.safe_load(mlmodel_path.read_text())
+    mlmodel["metadata"]["onnx_sha256"] = sha
+    mlmodel_path.write_text(yaml.safe_dump(mlmodel))
+    registry.connect(registry_uri).set_model_version_tag(NAME, reg.version, "onnx_sha256", sha)
+    with pytest.raises(ModelError) as err:
+        artifact.load(f"models:/{NAME}/{reg.version}", registry_uri)
+    msg = _one_line(err)
+    assert f"model {NAME} version {reg.version} (model.onnx)" in msg and "ONNX Runtime refuses it" in msg and "NoSuchOp" in msg
