@@ -65,7 +65,12 @@ def test_samples_get_labels_on_the_fbg_clock(data, params) -> None:  # type: ign
         "features": fitted,
         "label": "label",
         "group": "placement_id",
+        "wavelength_range_nm": meta["wavelength_range_nm"],
     }
+    # the raw wavelengths the offline session held, per channel: what the runner's plausibility check widens
+    off_fbg = s.fbg[s.fbg["session_id"] == "off0"][channels]
+    assert meta["wavelength_range_nm"] == {"min": off_fbg.min().tolist(), "max": off_fbg.max().tolist()}
+    assert all(1500 < lo < hi < 1600 for lo, hi in zip(*meta["wavelength_range_nm"].values(), strict=True))
     if params.align.features.uses_log and params.align.features.reference_wavelength_nm is None:
         assert report["reference_wavelength"]["source"] == "fitted" and len(fitted["reference_wavelength_nm"]) == 9
     both = pd.concat([offline, unseen])

@@ -44,6 +44,8 @@ def test_model_folder_follows_the_contract(project: Path, offline) -> None:
     assert hashlib.sha256((d / "model.onnx").read_bytes()).hexdigest() == on_disk["onnx_sha256"]
     th = on_disk["thresholds"]
     assert 0.05 <= th["off"] <= th["on"] <= 0.9 and th["min_hold_s"] >= 0
+    # the runner's plausibility range travels from dataset.json into the model
+    assert on_disk["wavelength_range_nm"] == offline.spec["wavelength_range_nm"] and len(on_disk["wavelength_range_nm"]["min"]) == 9
     report = json.loads(paths.tune_report("sklearn_hist").read_text())
     assert on_disk["params"] == report["chosen"]["params"]
     assert on_disk["cv"]["score"] == report["chosen"]["grouped"]["mean"]

@@ -100,5 +100,7 @@ def make_offline(
         "features": {"kind": "wavelength_shift_pm+node_mean", "source": "tests/support/tuning.py"},
         "label": "label",
         "group": "placement_id",
+        # as align writes it: here the shifts stand in for the raw wavelengths
+        "wavelength_range_nm": {"min": df[names].min().tolist(), "max": df[names].max().tolist()},
     }
     return df, spec

@@ -317,6 +317,7 @@ def build_dataset(
         "features": spec.model_dump(mode="json"),
         "label": "label",
         "group": "placement_id",
+        "wavelength_range_nm": wavelength_range(fbg, sessions, channel_names),
     }
     summary = {**_summary(per_session), "reference_wavelength": reference}
     if actuation:
@@ -327,6 +328,16 @@ def build_dataset(
             "dropped_samples": sum(r.get("actuation_dropped_samples", 0) for r in per_session.values()),
         }
     return offline, unseen, meta, summary
+
+
+def wavelength_range(fbg: pd.DataFrame, sessions: pd.DataFrame, channel_names: list[str]) -> dict[str, list[float]]:
+    """Per channel, the smallest and largest raw wavelength (nm) of the offline
+    sessions' samples, as ingest stored them (lost peaks ignored): the range the
+    model is trained on, which the online runner's plausibility check widens by
+    ``runner.plausibility.margin_nm`` (docs/online.md)."""
+    offline = sessions.loc[sessions["role"] == "offline", "session_id"]
+    seen = fbg.loc[fbg["session_id"].isin(offline), channel_names].agg(["min", "max"])
+    return {"min": seen.loc["min"].astype(float).tolist(), "max": seen.loc["max"].astype(float).tolist()}
 
 
 def _fitted_spec(

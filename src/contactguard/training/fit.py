@@ -88,6 +88,7 @@ def fit_model(params: StageParams, library: str, data: OfflineData, report: dict
         onnx_max_abs_diff=max_diff,
         onnx_parity_atol=PARITY_ATOL,
         thresholds=thresholds.to_dict(),
+        wavelength_range_nm=data.spec.get("wavelength_range_nm"),
         cv={
             "select_by": select_by,
             "score": report["chosen"][select_by]["mean"],
