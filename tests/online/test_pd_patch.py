@@ -328,6 +328,14 @@ def test_patch_plays_the_runner_messages(pd_harness: tuple[PdProcess, Callable[[
         control("stop")
         osc.send_message(f"{PREFIX}/sensor", 1)
         pd.wait_for(r"^cg: lost 0$")
+        osc.send_message(f"{PREFIX}/sensor", 2)  # a faulty sensor sounds as a lost one
+        pd.wait_for(r"^cg: lost 1$")
+        time.sleep(0.05)
+        control("rec 5")
+        time.sleep(1.0)
+        control("stop")
+        osc.send_message(f"{PREFIX}/sensor", 1)
+        pd.wait_for(r"^cg: lost 0$")
 
         osc.send_message(f"{PREFIX}/probability", 0.0)
         pd.wait_for(r"^cg: tone 0 0$")
@@ -368,6 +376,10 @@ def test_patch_plays_the_runner_messages(pd_harness: tuple[PdProcess, Callable[[
     assert _level_at(lost, sr, 880) < 0.05  # instead of the tone
     assert 0.15 < _on(lost, sr).mean() < 0.35  # two 120 ms bursts a second
     assert 0.15 < np.abs(lost).max() <= 0.19  # square of 0.6, gain 0.3
+
+    fault, sr = _wav(folder / "rec5.wav")
+    assert _peak_hz(fault, sr) == pytest.approx(196, abs=3) and _level_at(fault, sr, 880) < 0.05
+    assert 0.15 < _on(fault, sr).mean() < 0.35
 
     silence, _ = _wav(folder / "rec4.wav")
     assert len(silence) > 0 and np.abs(silence).max() < 1e-4

@@ -8,6 +8,7 @@ import wave
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from contactguard.online.config import SoundConfig
 from contactguard.online.sound import Synth, Trace, audio_timeline, render_trace, write_wav
@@ -16,7 +17,7 @@ CFG = SoundConfig()
 SR = CFG.sample_rate_hz
 
 
-def _render(p: float, state: bool = False, ok: bool = True, seconds: float = 2.0) -> np.ndarray:
+def _render(p: float, state: bool = False, ok: bool | int = True, seconds: float = 2.0) -> np.ndarray:
     n = int(seconds * SR)
     return Synth(CFG).render(np.full(n, p), np.full(n, state), np.full(n, ok))
 
@@ -54,6 +55,14 @@ def test_alarm_and_sensor_lost_sound_unlike_the_tone() -> None:
     # the alarm never pauses as the pulsed tone does; the lost cue is bursts
     assert (np.abs(alarm) > 1e-3).mean() > 0.9 > (np.abs(tone) > 1e-3).mean()
     assert 0.1 < (np.abs(lost) > 1e-3).mean() < 0.4
+
+
+@pytest.mark.parametrize("state", [False, True])
+def test_a_faulty_sensor_sounds_as_lost_never_as_silence_or_all_clear(state: bool) -> None:
+    """/sensor 2 (fault) plays the lost buzz, over the tone and over the alarm."""
+    lost = _render(0.7, state=state, ok=0)
+    np.testing.assert_array_equal(_render(0.7, state=state, ok=2), lost)
+    np.testing.assert_array_equal(_render(0.1, state=state, ok=2), lost)  # not the silence of a low probability
 
 
 def test_timeline_reports_loss_after_the_timeout() -> None:

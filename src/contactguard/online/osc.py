@@ -40,7 +40,12 @@ class OscMessage:
 MESSAGES: tuple[OscMessage, ...] = (
     OscMessage("probability", "f", "every sample, in [0, 1], never NaN", _unit_interval),
     OscMessage("state", "i", "1 collision / 0 none: on every change and every status_repeat_s"),
-    OscMessage("sensor", "i", "1 ok / 0 lost (silent longer than sensor_timeout_s): on change and every status_repeat_s"),
+    OscMessage(
+        "sensor", "i",
+        "1 ok / 0 lost (no valid sample for sensor_timeout_s, or the runner stops) / 2 fault "
+        "(fault_after_samples implausible samples in a row; once at a device clock jump): "
+        "on change and every status_repeat_s",
+    ),
     OscMessage("heartbeat", "i", "a counter, heartbeat_hz times a second", _int31),
 )
 BY_NAME = {m.name: m for m in MESSAGES}

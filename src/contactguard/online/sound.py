@@ -9,8 +9,9 @@ What it sounds like (``runner.sound``):
   ``pulse_low_hz`` to ``pulse_high_hz`` (2 -> 10 /s) with the probability;
 - collision state on: an alarm instead, a bright two-tone siren
   (1175/1568 Hz, odd harmonics, alternating 4 times a second);
-- sensor lost: a low buzz (196 Hz square) in two short bursts each second,
-  in place of everything else, so silence never means safe.
+- sensor lost (``/sensor 0``) or faulty (``/sensor 2``), anything but ok: a
+  low buzz (196 Hz square) in two short bursts each second, in place of
+  everything else, so a fault is never silence and never "all clear".
 """
 
 from __future__ import annotations
@@ -41,9 +42,10 @@ class Synth:
         self._lost = 0.0
         self._t = 0.0  # seconds rendered so far
 
-    def render(self, p: np.ndarray, state: np.ndarray, ok: np.ndarray) -> np.ndarray:
+    def render(self, p: np.ndarray, state: np.ndarray, sensor: np.ndarray) -> np.ndarray:
         """``len(p)`` audio samples (float32 in [-1, 1]) for per-sample probability,
-        collision state and sensor status."""
+        collision state and sensor status (``/sensor``'s value, or a bool): only
+        1 (True) is ok; 0 (lost), 2 (fault) and anything else play the buzz."""
         cfg, sr = self.cfg, self.sr
         n = len(p)
         if n == 0:
@@ -72,7 +74,7 @@ class Synth:
         lost = np.sign(np.sin(2 * np.pi * lost_ph)) * 0.6 * bursts
 
         out = np.where(np.asarray(state, dtype=bool), alarm, tone)
-        out = np.where(np.asarray(ok, dtype=bool), out, lost)
+        out = np.where(np.asarray(sensor) == 1, out, lost)
         self._tone = float(tone_ph[-1] % 1.0)
         self._pulse = float(pulse_ph[-1] % 1.0)
         self._alarm = float(alarm_ph[-1] % 1.0)
