@@ -99,7 +99,9 @@ def test_samples_arrive_in_order_with_their_timestamps(outlet: Outlet, sources: 
     assert src.receive(0.0) == 0  # nothing left
 
 
-def test_non_finite_samples_are_dropped_and_counted(outlet: Outlet, sources: list[LslSource]) -> None:
+def test_lost_and_infinite_values_are_passed_on_to_the_detector(outlet: Outlet, sources: list[LslSource]) -> None:
+    """A lost peak (NaN) is the detector's to hold as ingest does, an infinite
+    value its to refuse as implausible: the source passes both on as sent."""
     name, out = outlet(labels=LABELS)
     src = _open(sources, name)
     good = np.full(9, 1550.0)
@@ -112,10 +114,9 @@ def test_non_finite_samples_are_dropped_and_counted(outlet: Outlet, sources: lis
     results, values = [], []
     for _ in range(5):
         results.append(src.receive(2.0))
-        values.append(src.values[0])
-    assert results == [1, 0, 1, 0, 1]
-    assert values == [1550.0, 1550.0, 1551.0, 1551.0, 1552.0]  # a dropped sample leaves the last good one
-    assert src.drops == {"non_finite": 2} and src.received == 3
+        values.append(src.values.copy())
+    assert results == [1, 1, 1, 1, 1] and src.drops == {} and src.received == 5
+    assert np.isnan(values[1][4]) and np.isinf(values[3][0]) and values[4][0] == 1552.0
     # LSL refuses a sample of the wrong length at the sender: nothing reaches the inlet
     with pytest.raises(ValueError):
         out.push_sample([1550.0] * 5)
@@ -238,19 +239,22 @@ def test_lsl_round_trip_through_the_runner(outlet: Outlet, sources: list[LslSour
     s = session(seed=5, duration_s=2.0)
     raw = s.fbg[tiny_model.channel_names].to_numpy().astype(np.float32)
     t = s.fbg["t_ns"].to_numpy()
-    nan = np.full(9, np.nan, dtype=np.float32)
+    implausible = np.r_[raw[0][:8], np.inf].astype(np.float32)
+    t0 = time.monotonic_ns()
     for i in range(len(raw)):
         out.push_sample(raw[i].tolist(), t[i] / 1e9)
         if i % 40 == 0:
-            out.push_sample(nan.tolist())
+            out.push_sample(implausible.tolist(), t[i] / 1e9)
         if i % 20 == 0:
-            time.sleep(0.002)  # 2 cores shared: do not outrun the runner's thread
+            # at the recording's pace: the hold times run on the runner's clock
+            time.sleep(max(0.0, (t[i] - t[0] - (time.monotonic_ns() - t0)) / 1e9))
     assert _wait_for(lambda: len(receiver.values("probability")) >= len(raw), 5.0)
     runner.stop()
     th.join(3)
     runner.out.close()
-    assert runner.stats.received == len(raw)
-    assert runner.stats.dropped == {"non_finite": len(range(0, len(raw), 40))}
+    n_bad = len(range(0, len(raw), 40))
+    assert runner.stats.received == len(raw) + n_bad and runner.stats.dropped == {}
+    assert runner.stats.implausible_dropped == n_bad and runner.stats.clock_jumps == 0
     got = np.asarray(receiver.values("probability"))
     np.testing.assert_allclose(got, tiny_model.batch_probabilities(raw.astype(np.float64)), atol=1e-6)
     names = [(a.rsplit("/", 1)[1], v) for _, a, v in receiver.messages if not a.endswith("heartbeat")]
