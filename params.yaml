@@ -323,6 +323,7 @@ runner:
     replay_path: null
     replay_speed: 1.0
     lsl_name: contactguard-fbg
+    max_clock_jump_s: 2.0
   osc:
     host: 127.0.0.1
     port: 9001
@@ -331,6 +332,9 @@ runner:
     'on': 0.6
     'off': 0.4
     min_hold_s: 0.25
+  plausibility:
+    margin_nm: 2.0
+    fault_after_samples: 10
   sound:
     sample_rate_hz: 22050
     silent_below: 0.3
