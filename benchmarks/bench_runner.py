@@ -10,8 +10,11 @@ The model is the paper's configuration (sklearn GradientBoostingClassifier,
 9-channel sessions, so the figures do not depend on a pipeline run. Its
 features: ``raw``, the paper's 9 wavelengths; ``temporal``, the default shape
 profile plus its changes over 20/50/100 ms (``dataset.temporal``, 28
-features). ``step_us`` is the time of ``Detector.step`` per row inside the
-loop: features (the temporal window included), model and hysteresis.
+features). ``step_us`` is the time of ``Detector.admit`` and
+``Detector.step`` per row inside the loop: the checks (plausibility, lost
+peaks, device clock), features (the temporal window included), model and
+hysteresis. 1 % of the datagrams are bad: malformed, implausible (all zero,
+outside the model's wavelength range) or a duplicate of the last one.
 Latency is from the sender's send (the packet's t_ns, CLOCK_MONOTONIC) to the
 receiver's arrival of the matching /probability message (the same clock).
 """
@@ -139,8 +142,11 @@ def _sender(port: int, rate_hz: float, duration_s: float, malformed: float, valu
     dest = ("127.0.0.1", port)
     n = int(rate_hz * duration_s)
     period = int(1e9 / rate_hz)
-    good = bad = 0
+    good = bad = implausible = duplicates = 0
+    # malformed (short, garbage, wrong channel count), then an implausible
+    # sample (all zero) and a duplicate of the last numbered packet
     kinds = [b"\x00" * 7, b"garbage!" * 8, b"CGFB\x01\x00\x05\x00" + b"\x00" * 32]
+    last = b""
     ready.wait()
     start = time.monotonic_ns()
     for i in range(n):
@@ -149,14 +155,26 @@ def _sender(port: int, rate_hz: float, duration_s: float, malformed: float, valu
         if due > now:
             time.sleep((due - now) / 1e9)
         if rng.random() < malformed:
-            k = int(rng.integers(0, 4))
-            tx.sendto(packet.encode(i, time.monotonic_ns(), np.full(9, np.nan)) if k == 3 else kinds[k], dest)
-            bad += 1
+            k = int(rng.integers(0, 5))
+            if k < 3:
+                tx.sendto(kinds[k], dest)
+                bad += 1
+            elif k == 3:
+                last = packet.encode(i, time.monotonic_ns(), np.zeros(9))
+                tx.sendto(last, dest)
+                implausible += 1
+            elif last:
+                tx.sendto(last, dest)
+                duplicates += 1
             continue
-        tx.sendto(packet.encode(i, time.monotonic_ns(), values[i % len(values)]), dest)
+        last = packet.encode(i, time.monotonic_ns(), values[i % len(values)])
+        tx.sendto(last, dest)
         good += 1
     tx.close()
-    result.put({"sent": good, "malformed_sent": bad, "send_s": (time.monotonic_ns() - start) / 1e9})
+    result.put({
+        "sent": good, "malformed_sent": bad, "implausible_sent": implausible, "duplicates_sent": duplicates,
+        "send_s": (time.monotonic_ns() - start) / 1e9,
+    })
 
 
 def _receiver(port_q: Any, capacity: int, prefix: str, done: Any, result: Any) -> None:
@@ -197,7 +215,11 @@ def stream(
 
     ctx = mp.get_context("spawn")
     cfg = RunnerConfig(model_uri="bench")
-    meta = ModelMetadata(library="sklearn_gbm", feature_columns=feature_names(spec, channels), channel_names=channels, features=spec)
+    # the plausibility range, as train records it: the wavelengths the model was trained on
+    seen = {"min": values.min(axis=0).tolist(), "max": values.max(axis=0).tolist()}
+    meta = ModelMetadata(
+        library="sklearn_gbm", feature_columns=feature_names(spec, channels), channel_names=channels, features=spec, wavelength_range_nm=seen
+    )
     model = ModelArtifact("bench", onnx_bytes, meta.to_dict(), meta)
     detector, notes = build_detector(model, cfg)
     port_q, results, done, ready = ctx.Queue(), ctx.Queue(), ctx.Event(), ctx.Event()
@@ -235,16 +257,25 @@ def stream(
     m = min(len(arrivals), len(t_sent))
     lat_ms = (arrivals[:m] - t_sent[:m]) / 1e6
     step_us = np.asarray(runner.step_ns) / 1e3
-    lost = snd_res["sent"] - stats.received
+    # received counts every decoded packet with a new sequence number; those scored are the good ones
+    scored = stats.received - stats.implausible_dropped - stats.lost_peaks_dropped
+    lost = snd_res["sent"] - scored
     return {
         "rate_hz": rate_hz,
         "duration_s": duration_s,
         "sent": snd_res["sent"],
         "malformed_sent": snd_res["malformed_sent"],
+        "implausible_sent": snd_res["implausible_sent"],
+        "duplicates_sent": snd_res["duplicates_sent"],
         "received": stats.received,
+        "scored": scored,
         "lost": lost,
         "malformed_dropped": sum(stats.dropped.values()),
         "dropped_by_reason": stats.dropped,
+        "implausible_dropped": stats.implausible_dropped,
+        "duplicates_dropped": stats.duplicates_dropped,
+        "reordered_dropped": stats.reordered_dropped,
+        "clock_jumps": stats.clock_jumps,
         "seq_missing": stats.seq_missing,
         "osc_probabilities_received": rec_res["probabilities_received"],
         "latency_ms": {
@@ -253,7 +284,7 @@ def stream(
             "max": round(float(lat_ms.max()), 4),
             "n": int(m),
             # arrivals are matched to samples by order; exact only when nothing was lost
-            "matched_by_order": lost == 0 and rec_res["probabilities_received"] == stats.received,
+            "matched_by_order": lost == 0 and rec_res["probabilities_received"] == scored,
         },
         "step_us": {"p50": round(float(np.percentile(step_us, 50)), 2), "p99": round(float(np.percentile(step_us, 99)), 2), "max": round(float(step_us.max()), 2)},
         "predictor": detector.predictor.name,
@@ -291,7 +322,11 @@ def main(argv: list[str]) -> int:
         **result,
     }
     write_json_atomically(report, args.out)
-    print({k: report[k] for k in ("sent", "received", "lost", "malformed_dropped", "latency_ms", "step_us", "predictor", "loadavg_before", "loadavg_after")})
+    keys = (
+        "sent", "received", "lost", "malformed_dropped", "implausible_dropped", "duplicates_dropped", "clock_jumps",
+        "latency_ms", "step_us", "predictor", "loadavg_before", "loadavg_after",
+    )
+    print({k: report[k] for k in keys})
     print(f"wrote {args.out}")
     return 0
 

@@ -203,8 +203,9 @@ class Runner:
     ``live = False``) is its own clock, as evaluation steps it.
 
     ``trace``: keep (t_ns, probability, state) of every sample (replay tests,
-    benchmarks). ``timing``: keep the time of :meth:`Detector.step` per sample
-    in ns (features, temporal window, model, hysteresis).
+    benchmarks). ``timing``: keep the time of :meth:`Detector.admit` and
+    :meth:`Detector.step` per scored sample in ns (checks, features, temporal
+    window, model, hysteresis).
     ``on_update(p, state, sensor_ok)``: called per sample and when the sensor
     is lost or faulty (live audio).
     """
@@ -321,6 +322,8 @@ class Runner:
                 r = src.receive((deadline - now) / 1e9)
                 if r == 1:
                     now = last_any = clock()
+                    if timing:
+                        t0 = perf()
                     t_ns = src.t_ns
                     code = admit(src.values, t_ns, now if live else t_ns)
                     if code > 0:
@@ -346,12 +349,9 @@ class Runner:
                     if sensor != SENSOR_OK:
                         sensor = self.sensor = SENSOR_OK
                         send_sensor(SENSOR_OK)
+                    p = step(sample, t_ns, now if live else None)
                     if timing:
-                        t0 = perf()
-                        p = step(sample, t_ns, now if live else None)
                         step_ns.append(perf() - t0)
-                    else:
-                        p = step(sample, t_ns, now if live else None)
                     s = int(det.state)
                     send_p(p)
                     if s != state:
