@@ -37,7 +37,12 @@ class Thresholds:
 
 
 class Hysteresis:
-    """Stateful on/off decision. ``step`` is cheap: no allocation, no validation."""
+    """Stateful on/off decision. ``step`` is cheap: no allocation, no validation.
+
+    ``t_ns`` is whatever clock the hold time is measured on: evaluation steps
+    it on a recording's device time; the online runner on its own monotonic
+    clock (``time.monotonic_ns``), so that no device clock can freeze it.
+    """
 
     __slots__ = ("_on", "_off", "_hold_ns", "state", "_since_ns")
 

@@ -50,6 +50,7 @@ def make_model(tmp_path: Path, features: np.ndarray) -> Callable[..., tuple[Path
             data_hash="d" * 16,
             fit_time_s=0.5,
             thresholds={"on": 0.6, "off": 0.4, "min_hold_s": 0.25},
+            wavelength_range_nm={"min": [1531.2, 1543.6, 1555.1], "max": [1538.9, 1550.8, 1562.3]},
         )
         write_model(d, onx.SerializeToString(), meta)
         return d, clf

@@ -49,6 +49,8 @@ def test_champion_uri_loads_a_model_with_the_trained_probabilities(
     meta = json.loads((model_dir / "metadata.json").read_text())
     assert fetched.metadata["thresholds"] == meta["thresholds"]
     assert fetched.metadata["channel_names"] == meta["channel_names"]
+    # the runner's plausibility range survives the registry (MLmodel metadata) as a mapping
+    assert fetched.meta.wavelength_range_nm == meta["wavelength_range_nm"] == {"min": [1531.2, 1543.6, 1555.1], "max": [1538.9, 1550.8, 1562.3]}
     assert fetched.version == reg.version == "1"
     tags = fetched.tags
     assert tags["library"] == "sklearn_gbm" and tags["onnx_sha256"] == meta["onnx_sha256"]
