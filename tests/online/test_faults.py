@@ -48,6 +48,13 @@ def ranged_model(tiny_model: TinyModel, tmp_path_factory: pytest.TempPathFactory
     return write_model_folder(folder, tiny_model.clf, tiny_model.onnx_bytes, tiny_model.channel_names, tiny_model.spec, wavelength_range_nm=rng)
 
 
+def _fault_then_ok(sensor: list[int]) -> bool:
+    """/sensor 2 was sent, and the next other value was 1 (the status repeat may send 2 again between)."""
+    if 2 not in sensor:
+        return False
+    return next((v for v in sensor[sensor.index(2) :] if v != 2), None) == 1
+
+
 class Live:
     """A runner on a UDP port in a thread, and a sender paced like an interrogator."""
 
@@ -101,7 +108,7 @@ def test_an_interrogator_clock_reset_lets_the_state_return_to_off(tiny_model: Ti
     assert receiver.values("state")[-1] == 0 and live.detector.state is False
     assert stats.clock_jumps == 1 and stats.state_changes == 2
     sensor = [v for ts, a, v in receiver.messages if a.endswith("/sensor") and ts > reset_at]
-    assert sensor[:2] == [2, 1]  # the fault, then the new segment's first sample
+    assert _fault_then_ok(sensor)  # the fault, then the new segment's first sample
 
 
 def test_one_packet_far_in_the_future_does_not_hide_the_collision(tiny_model: TinyModel, samples: dict[str, np.ndarray], receiver: Receiver) -> None:
@@ -142,7 +149,7 @@ def test_implausible_readings_are_dropped_and_a_run_of_them_reports_the_sensor_f
     assert stats.implausible_dropped == 3 + len(bad) and stats.sensor_fault_events == 1
     assert len(receiver.values("probability")) == stats.received - stats.implausible_dropped == 60
     sensor = receiver.values("sensor")
-    assert sensor[sensor.index(2) :][:2] == [2, 1] and sensor[-1] == 0
+    assert _fault_then_ok(sensor) and sensor[-1] == 0
     assert stats.received == 60 + 3 + len(bad)
 
 
