@@ -34,10 +34,17 @@ class Detector:
     :class:`~contactguard.dataset.temporal.TemporalWindow` kept here, which
     equals ``align``'s batch features on the same samples. :meth:`reset`
     forgets the window and the hysteresis.
+
+    ``kernel``: compute both in one numba call
+    (:class:`~contactguard.dataset.kernel.RowKernel`, the same numbers within
+    float64 rounding), compiled here, before the first sample; None (default):
+    the kernel when numba is importable, else the numpy path; False: the
+    numpy path (the reference, and the benchmark's baseline).
     """
 
-    def __init__(self, model: OnlineModel, predictor: Predictor, thresholds: Thresholds) -> None:
+    def __init__(self, model: OnlineModel, predictor: Predictor, thresholds: Thresholds, *, kernel: bool | None = None) -> None:
         from contactguard.dataset.features import as_spec, feature_names, make_row_transform, sample_feature_names, temporal_base
+        from contactguard.dataset import kernel as feature_kernel
         from contactguard.dataset.temporal import TemporalWindow
 
         spec = as_spec(model.features)
@@ -54,7 +61,10 @@ class Detector:
         self._predict = predictor.predict
         self._hyst = Hysteresis(thresholds)
         self._window: TemporalWindow | None = None
-        if spec.temporal.enabled:
+        use_kernel = feature_kernel.AVAILABLE if kernel is None else kernel
+        self._kernel = feature_kernel.RowKernel(spec, model.channel_names, self._row, self._x) if use_kernel else None
+        self._update = None if self._kernel is None else self._kernel.update
+        if spec.temporal.enabled and self._kernel is None:
             base = self._sample[temporal_base(spec, model.channel_names)]
             self._window = TemporalWindow(base.size, spec.temporal.lags_ns, spec.temporal.max_gap_ns, self._row[self._n_sample :])
             self._base = base
@@ -65,6 +75,11 @@ class Detector:
     def step(self, values: np.ndarray, t_ns: int) -> float:
         """Probability for the sample ``values`` (shape (C,), nm) at device time
         ``t_ns``; updates :attr:`state` and :attr:`features`."""
+        if self._update is not None:
+            self._update(values, t_ns)  # features, window and the predictor's input
+            p = self._predict()
+            self.state = self._hyst.step(p, t_ns)
+            return p
         self._transform(values)
         if self._window is not None:
             self._window.update(t_ns, self._base)
@@ -82,6 +97,8 @@ class Detector:
         self._hyst.reset()
         if self._window is not None:
             self._window.reset()
+        if self._kernel is not None:
+            self._kernel.reset()
         self._row[:] = 0.0
         self.state = False
 
