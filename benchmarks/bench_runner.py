@@ -3,15 +3,20 @@ and a loopback stream at 1 kHz from a sender process through the runner to an
 OSC receiver process, with 1 % malformed packets mixed in.
 
 Writes reports/bench/runner.json. Usage:
-    python benchmarks/bench_runner.py [--duration 60] [--rate 1000] [--malformed 0.01] [--features raw|temporal]
+    python benchmarks/bench_runner.py [--duration 60] [--rate 1000] [--malformed 0.01] [--features raw|temporal] [--numpy-too]
 
 The model is the paper's configuration (sklearn GradientBoostingClassifier,
 500 trees, depth 3, learning rate 0.6, log2 features) trained on synthetic
 9-channel sessions, so the figures do not depend on a pipeline run. Its
 features: ``raw``, the paper's 9 wavelengths; ``temporal``, the default shape
-profile plus its changes over 20/50/100 ms (``dataset.temporal``, 28
+profile plus its changes over 100/250 ms (``dataset.temporal``, 21
 features). ``step_us`` is the time of ``Detector.step`` per row inside the
 loop: features (the temporal window included), model and hysteresis.
+``feature_paths_us`` times the per-sample features (and window) alone, the
+numba kernel (``dataset.kernel``, what the detector uses) against the numpy
+path it replaced, back to back and with a 0.9 ms sleep before each sample
+as in the 1 kHz loop; ``--numpy-too`` also streams once through a detector
+on the numpy path (``stream_numpy_path``), before the kernel's stream.
 Latency is from the sender's send (the packet's t_ns, CLOCK_MONOTONIC) to the
 receiver's arrival of the matching /probability message (the same clock).
 """
@@ -38,7 +43,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 FEATURES: dict[str, dict[str, Any]] = {
     "raw": {"raw": True},
-    "temporal": {"raw": False, "shape": True, "temporal": {"lags_ms": [20, 50, 100]}},
+    # the lags that cut the out-of-fold p95 detection latency from 100 to 60 ms
+    "temporal": {"raw": False, "shape": True, "temporal": {"lags_ms": [100, 250]}},
 }
 
 
@@ -185,21 +191,79 @@ def _receiver(port_q: Any, capacity: int, prefix: str, done: Any, result: Any) -
     result.put({"probabilities_received": k, "other_messages": other, "arrivals": str(path)})
 
 
-def stream(
-    onnx_bytes: bytes, channels: list[str], spec: dict[str, Any], values: np.ndarray, rate_hz: float, duration_s: float, malformed: float
-) -> dict[str, Any]:
-    from contactguard.dataset.features import feature_names
-    from contactguard.online.config import RunnerConfig
+def _model(onnx_bytes: bytes, channels: list[str], spec: dict[str, Any]) -> Any:
     from contactguard.artifact import ModelArtifact, ModelMetadata
+    from contactguard.dataset.features import feature_names
+
+    meta = ModelMetadata(library="sklearn_gbm", feature_columns=feature_names(spec, channels), channel_names=channels, features=spec)
+    return ModelArtifact("bench", onnx_bytes, meta.to_dict(), meta)
+
+
+def feature_paths(onnx_bytes: bytes, channels: list[str], spec: dict[str, Any], values: np.ndarray, n: int = 5000) -> dict[str, Any]:
+    """Per-sample features (with the temporal window) of the numba kernel and
+    of the numpy path, on the same stream at 1 kHz device time, interleaved
+    in blocks so both see the same load: back to back, and with a 0.9 ms
+    sleep before each sample (the loop's cold caches)."""
+    from contactguard.dataset import kernel as feature_kernel
+    from contactguard.dataset.features import as_spec, feature_names, make_row_transform, sample_feature_names, temporal_base
+    from contactguard.dataset.temporal import TemporalWindow
+
+    s = as_spec(spec)
+    n_all, n_sample = len(feature_names(s, channels)), len(sample_feature_names(s, channels))
+    row_k, x_k = np.zeros(n_all), np.zeros(n_all, dtype=np.float32)
+    kern = feature_kernel.RowKernel(s, channels, row_k, x_k)
+    row_n, x_n = np.zeros(n_all), np.zeros(n_all, dtype=np.float32)
+    transform = make_row_transform(s, channels, row_n[:n_sample])
+    base = row_n[temporal_base(s, channels)] if s.temporal.enabled else None
+    window = TemporalWindow(base.size, s.temporal.lags_ns, s.temporal.max_gap_ns, row_n[n_sample:]) if base is not None else None
+
+    def numpy_path(v: np.ndarray, t_ns: int) -> None:  # Detector.step's numpy path without the model
+        transform(v)
+        if window is not None:
+            window.update(t_ns, base)
+        x_n[:] = row_n
+
+    values = np.ascontiguousarray(values)  # rows as the replay source hands them over
+    perf = time.perf_counter_ns
+    out: dict[str, Any] = {}
+    for sleep_s in (0.0, 0.0009):
+        ts = {"numpy": np.empty(n, dtype=np.int64), "kernel": np.empty(n, dtype=np.int64)}
+        fns = {"numpy": numpy_path, "kernel": kern.update}
+        block = 500
+        for b0 in range(0, n, block):
+            for name, fn in fns.items():
+                for k in range(b0, min(b0 + block, n)):
+                    v = values[k % len(values)]
+                    if sleep_s:
+                        time.sleep(sleep_s)
+                    t0 = perf()
+                    fn(v, k * 1_000_000)
+                    ts[name][k] = perf() - t0
+        key = "back_to_back" if not sleep_s else "sleep_0.9ms"
+        out[key] = {
+            name: {"p50": round(float(np.percentile(a, 50)) / 1e3, 2), "p99": round(float(np.percentile(a, 99)) / 1e3, 2), "n": n}
+            for name, a in ts.items()
+        }
+    out["max_abs_diff_kernel_vs_numpy"] = float(np.abs(row_k - row_n).max())
+    out["loadavg"] = os.getloadavg()
+    return out
+
+
+def stream(
+    onnx_bytes: bytes, channels: list[str], spec: dict[str, Any], values: np.ndarray, rate_hz: float, duration_s: float, malformed: float,
+    kernel: bool | None = None,
+) -> dict[str, Any]:
+    from contactguard.online.config import RunnerConfig
     from contactguard.online.osc import OscOut
-    from contactguard.online.runner import Runner, build_detector
+    from contactguard.online.runner import Detector, Runner, build_detector
     from contactguard.online.sources import UdpSource
 
     ctx = mp.get_context("spawn")
     cfg = RunnerConfig(model_uri="bench")
-    meta = ModelMetadata(library="sklearn_gbm", feature_columns=feature_names(spec, channels), channel_names=channels, features=spec)
-    model = ModelArtifact("bench", onnx_bytes, meta.to_dict(), meta)
+    model = _model(onnx_bytes, channels, spec)
     detector, notes = build_detector(model, cfg)
+    if kernel is not None:
+        detector = Detector(model, detector.predictor, detector.thresholds, kernel=kernel)
     port_q, results, done, ready = ctx.Queue(), ctx.Queue(), ctx.Event(), ctx.Event()
     n = int(rate_hz * duration_s)
     rec = ctx.Process(target=_receiver, args=(port_q, n + 10, cfg.osc.prefix, done, results))
@@ -257,6 +321,7 @@ def stream(
         },
         "step_us": {"p50": round(float(np.percentile(step_us, 50)), 2), "p99": round(float(np.percentile(step_us, 99)), 2), "max": round(float(step_us.max()), 2)},
         "predictor": detector.predictor.name,
+        "features_path": "numpy" if detector._kernel is None else "numba kernel",
         "notes": notes,
         "sender_send_s": snd_res["send_s"],
         "loadavg_before": load_before,
@@ -271,6 +336,7 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--malformed", type=float, default=0.01)
     ap.add_argument("--features", choices=sorted(FEATURES), default="temporal")
     ap.add_argument("--out", type=Path, default=paths.BENCH / "runner.json")
+    ap.add_argument("--numpy-too", action="store_true", help="also stream through the numpy feature path, for comparison")
     args = ap.parse_args(argv)
     import tempfile
 
@@ -283,15 +349,22 @@ def main(argv: list[str]) -> int:
         cands = candidates(clf, onnx_bytes, x, y)
         for name, r in cands.items():
             print(f"{name:48s} {r}", flush=True)
+        paths_us = feature_paths(onnx_bytes, channels, spec, w)
+        print("feature paths", paths_us, flush=True)
+        extra: dict[str, Any] = {"feature_paths_us": paths_us}
+        if args.numpy_too:
+            extra["stream_numpy_path"] = stream(onnx_bytes, channels, spec, w, args.rate, args.duration, args.malformed, kernel=False)
+            print("numpy path", {k: extra["stream_numpy_path"][k] for k in ("lost", "latency_ms", "step_us", "loadavg_before", "loadavg_after")}, flush=True)
         result = stream(onnx_bytes, channels, spec, w, args.rate, args.duration, args.malformed)
     report = {
         "machine": {"cpus": os.cpu_count(), "platform": sys.platform},
         "model": {"kind": "sklearn GradientBoostingClassifier", "n_estimators": 500, "max_depth": 3, "features": x.shape[1], "feature_spec": spec, "train_s": round(train_s, 2)},
         "model_candidates_us": cands,
+        **extra,
         **result,
     }
     write_json_atomically(report, args.out)
-    print({k: report[k] for k in ("sent", "received", "lost", "malformed_dropped", "latency_ms", "step_us", "predictor", "loadavg_before", "loadavg_after")})
+    print({k: report[k] for k in ("sent", "received", "lost", "malformed_dropped", "latency_ms", "step_us", "predictor", "features_path", "loadavg_before", "loadavg_after")})
     print(f"wrote {args.out}")
     return 0
 

@@ -242,12 +242,21 @@ class RowKernel:
         step, fp, ip = _features_step, self._fp, self._ip
         w = np.zeros(c)
         kernel = self
+        # set at the first buffer of a type not compiled at load: numba's
+        # TypeError costs ~100 us (it formats every signature), and a source
+        # hands over the same kind of buffer every time, so copy from then on
+        copy_first = False
 
         def update(wavelength_nm: np.ndarray, t_ns: int) -> None:
             """Take one sample (``wavelength_nm`` (C,), nm; ``t_ns`` device time)."""
-            try:
-                r = step(wavelength_nm, t_ns, fp, ip, row, kernel._times, kernel._xs, x)
-            except TypeError:  # a buffer type not compiled at load (or not an array)
+            nonlocal copy_first
+            r = 1
+            if not copy_first:
+                try:
+                    r = step(wavelength_nm, t_ns, fp, ip, row, kernel._times, kernel._xs, x)
+                except TypeError:  # not an array of a type compiled at load
+                    copy_first = True
+            if r == 1:
                 if np.ndim(wavelength_nm) != 1:
                     r = -2
                 else:
