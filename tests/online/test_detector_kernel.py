@@ -69,7 +69,11 @@ def test_the_kernel_detector_equals_the_numpy_detector(model_folder: Path) -> No
         diff = max(diff, float(np.abs(fast.features - slow.features).max()))
     assert diff <= 1e-9
     assert np.abs(p[:, 0] - p[:, 1]).max() <= 1e-6
-    # replay (sonify, demo) goes through the same kernel
-    np.testing.assert_array_equal(replay_trace(fast, s).p, p[:, 0])
+    # replay (sonify, demo) goes through the same kernel: with the lost peaks
+    # held as ingest holds them, it gives the numpy detector's replay
+    slow_replay = Detector(model, reference.predictor, reference.thresholds, reference.guard, kernel=False)
+    a, b = replay_trace(fast, s).p, replay_trace(slow_replay, s).p
+    assert a.shape == b.shape and a.size >= seen.size
+    assert np.abs(a - b).max() <= 1e-6
     assert p[:, 0].std() > 0.05  # the recording has contact: the comparison covers both states
     assert sorted((p.name, p.stat().st_mtime_ns) for p in model_folder.rglob("*")) == before

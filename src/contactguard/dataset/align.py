@@ -178,7 +178,9 @@ def add_actuation(result: SessionAlignment, motors: pd.DataFrame | None, spec: F
     report["dropped_samples"] = report["dropped_samples"] + dropped
     report["labelled_fraction"] = report["labelled_samples"] / report["fbg_samples"] if report["fbg_samples"] else 0.0
     w = result.wavelength_nm[has] if result.wavelength_nm is not None else None
-    return SessionAlignment(table, report, w)
+    # the session's every sample stays (the temporal features' references may be dropped rows)
+    rows = result.rows[has] if result.rows is not None else None
+    return SessionAlignment(table, report, w, result.session_t_ns, result.session_wavelength_nm, rows)
 
 
 def fit_reference(
