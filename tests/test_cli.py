@@ -5,6 +5,8 @@ from __future__ import annotations
 import subprocess
 import sys
 
+import pytest
+
 
 def _run(*args: str, cwd: str | None = None) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
@@ -36,8 +38,6 @@ def test_missing_params_is_one_line_and_exit_2(tmp_path) -> None:
     assert out.returncode == 2
     assert "params.yaml" in out.stderr and "Traceback" not in out.stderr
 
-
-import pytest  # noqa: E402
 
 
 @pytest.mark.parametrize(

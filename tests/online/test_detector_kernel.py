@@ -62,12 +62,11 @@ def test_the_kernel_detector_equals_the_numpy_detector(model_folder: Path) -> No
     w = s.fbg[channels].to_numpy()
     seen = np.flatnonzero(np.isfinite(w).all(axis=1))  # what the sources pass on
     p = np.empty((seen.size, 2))
-    diff = 0.0
     for k, i in enumerate(seen):
         p[k] = fast.step(w[i], int(t_ns[i])), slow.step(w[i], int(t_ns[i]))
         assert fast.state == slow.state
-        diff = max(diff, float(np.abs(fast.features - slow.features).max()))
-    assert diff <= 1e-9
+        # NaN where the other path has NaN, else within 1e-9 (a NaN must not hide in a max)
+        np.testing.assert_allclose(fast.features, slow.features, rtol=0, atol=1e-9, equal_nan=True)
     assert np.abs(p[:, 0] - p[:, 1]).max() <= 1e-6
     # replay (sonify, demo) goes through the same kernel: with the lost peaks
     # held as ingest holds them, it gives the numpy detector's replay

@@ -148,8 +148,9 @@ def test_implausible_readings_are_dropped_and_a_run_of_them_reports_the_sensor_f
     stats = live.stop()
     assert stats.implausible_dropped == 3 + len(bad) and stats.sensor_fault_events == 1
     assert len(receiver.values("probability")) == stats.received - stats.implausible_dropped == 60
-    sensor = receiver.values("sensor")
-    assert _fault_then_ok(sensor) and sensor[-1] == 0
+    # the stop's /sensor 0 is the last datagram: wait until the receiver has read it
+    assert _wait_for(lambda: receiver.values("sensor")[-1:] == [0], 2.0)
+    assert _fault_then_ok(receiver.values("sensor"))
     assert stats.received == 60 + 3 + len(bad)
 
 

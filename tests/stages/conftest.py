@@ -1,5 +1,5 @@
 """Fixtures for the evaluation tests: a temporary sqlite registry and a
-temporary project holding the synthetic world of :mod:`synthetic_world`."""
+temporary project holding the synthetic world of :mod:`support.world`."""
 
 from __future__ import annotations
 

@@ -74,7 +74,13 @@ def bend_coverage(
         missing = [c for c in needed if c not in df.columns]
         if missing:
             raise DatasetError(f"{name}: lacks column(s) {', '.join(missing)}; re-run the stage that writes it")
-    arms = motors["session_id"].map(lever_arm_m) if isinstance(lever_arm_m, Mapping) else float(lever_arm_m)
+    if isinstance(lever_arm_m, Mapping):
+        arms = motors["session_id"].astype(str).map({str(k): v for k, v in lever_arm_m.items()})
+        unknown = sorted(set(motors["session_id"].astype(str)[arms.isna()]))
+        if unknown:
+            raise DatasetError(f"motors.parquet: no cable lever arm for session(s) {', '.join(unknown)}; give one per session (its meta extra.cables.lever_arm_mm)")
+    else:
+        arms = float(lever_arm_m)
     bends = pd.DataFrame(
         {
             "session_id": motors["session_id"].astype(str),

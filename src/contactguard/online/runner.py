@@ -1,7 +1,8 @@
 """The online loop: one sample in, features, probability, hysteresis, OSC out.
 
-Every per-sample computation is :meth:`Detector.step`, which the live loop
-(:class:`Runner`), :func:`replay_trace` (sonify, demo) all call. The OSC
+Every per-sample computation is :meth:`Detector.admit` then
+:meth:`Detector.step`: the live loop (:class:`Runner`) and :func:`replay_trace`
+(replay, sonify, demo) call nothing else. The OSC
 messages are declared in :mod:`contactguard.online.osc`.
 
 The runner starts with the sensor reported lost until the first valid sample:

@@ -402,7 +402,7 @@ class LslSource:
             return -1
         if sample is None:
             return 0
-        self.values = np.asarray(sample, dtype=np.float64)
+        self.values[:] = sample  # into the buffer made at connect: no allocation per sample
         self.t_ns = round(ts * 1e9)
         self.seq += 1
         self.received += 1

@@ -55,7 +55,7 @@ def score_candidates(
     probability: np.ndarray,
     events: EventsConfig,
     gap: float,
-    min_hold_s: float = 0.25,
+    min_hold_s: float = Thresholds.min_hold_s,
     candidates: tuple[float, ...] = CANDIDATES,
     placements: np.ndarray | None = None,
 ) -> list[Candidate]:
