@@ -276,7 +276,7 @@ def model_card(
         "",
         f"{len(channels)} FBG channels: {', '.join(f'`{c}`' for c in channels) or 'n/a'} "
         "(`f<fibre>_n<node>`). "
-        f"{len(features)} features per sample, computed from that sample's channels alone: "
+        f"{len(features)} features per sample, {_feature_context(meta.get('features'))}: "
         f"{', '.join(f'`{c}`' for c in features)}.",
         "",
         "## Model",
@@ -394,6 +394,18 @@ def _reference(block: dict[str, Any]) -> str:
     return "the simulator's ground truth" if block.get("events_vs_ground_truth") else "the vision labels"
 
 
+def _feature_context(spec: Any) -> str:
+    """What a sample's features are computed from: its own channels, and with
+    temporal features (``features.temporal.lags_ms``) the stream's last lags."""
+    lags = ((spec or {}).get("temporal") or {}).get("lags_ms") if isinstance(spec, dict) else None
+    if not lags:
+        return "computed from that sample's channels alone"
+    return (
+        "computed from that sample's channels and, causally, the stream's last "
+        f"{max(lags):g} ms (changes over {', '.join(f'{x:g}' for x in lags)} ms, the same online)"
+    )
+
+
 def known_limits(result: LibraryResult, cfg: EvaluateConfig, label_quality: dict[str, dict] | None) -> list[str]:
     """Fixed caveats of the method plus the weaknesses this evaluation measured."""
     ev = result.evaluation
@@ -403,8 +415,9 @@ def known_limits(result: LibraryResult, cfg: EvaluateConfig, label_quality: dict
         "Trained on the offline obstacle at a few placements; other stiffnesses, shapes and places are "
         "covered only as far as the unseen sessions above show.",
         "The CM bends in a plane; out-of-plane contact and other CMs or sensor layouts are untested.",
-        "Features are computed from one sample's channels alone: a contact that bends the CM into a shape "
-        "free motion also reaches cannot be told apart.",
+        "Features see one sample's shape (and, with temporal features, how it changed over the last "
+        "fraction of a second): a contact that bends the CM into a shape, and along a path, that free "
+        "motion also reaches cannot be told apart.",
     ]
     for kind, block in ev.metrics["by_kind"].items():
         bacc = block.get("balanced_accuracy")
