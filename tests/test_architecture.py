@@ -57,6 +57,7 @@ def package_graph() -> dict[tuple[str, str], str]:
 
 def test_no_import_cycle_between_packages() -> None:
     edges = package_graph()
+    assert len(edges) > 10, "the walk over src/ found almost no imports between packages: it read nothing"
     sorter = graphlib.TopologicalSorter()
     for a, b in edges:
         sorter.add(a, b)

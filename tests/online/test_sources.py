@@ -13,21 +13,10 @@ from contactguard.errors import RecordingError
 from contactguard.online.sources import ReplaySource, read_recording
 from contactguard.recordings.config import SourceConfig, TopicsConfig
 from contactguard.recordings.ingest import ingest
+from support.recordings import FLOAT64_MULTIARRAY
 
 T0 = 1_700_000_000_000_000_000
 CHANNELS = ["g0", "g1", "g2", "g3"]
-FLOAT64_MULTIARRAY = """std_msgs/MultiArrayLayout layout
-float64[] data
-================================================================================
-MSG: std_msgs/MultiArrayLayout
-std_msgs/MultiArrayDimension[] dim
-uint32 data_offset
-================================================================================
-MSG: std_msgs/MultiArrayDimension
-string label
-uint32 size
-uint32 stride
-"""
 def _lab_recording(path: Path) -> tuple[np.ndarray, np.ndarray, bytes]:
     """A lab's MCAP as its own tools write it: the interrogator's peaks as ROS 2
     CDR ``std_msgs/Float64MultiArray`` on ``/sensor/raw`` (mcap_ros2's writer),

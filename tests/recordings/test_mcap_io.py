@@ -16,21 +16,9 @@ from contactguard.recordings import mcap_io
 from contactguard.recordings.config import TopicsConfig
 from contactguard.recordings.reading import ReadOptions
 from contactguard.recordings.session import Session
-from support.recordings import synthetic_session
+from support.recordings import FLOAT64_MULTIARRAY, synthetic_session
 
 T0 = 1_700_000_000_000_000_000
-FLOAT64_MULTIARRAY = """std_msgs/MultiArrayLayout layout
-float64[] data
-================================================================================
-MSG: std_msgs/MultiArrayLayout
-std_msgs/MultiArrayDimension[] dim
-uint32 data_offset
-================================================================================
-MSG: std_msgs/MultiArrayDimension
-string label
-uint32 size
-uint32 stride
-"""
 
 
 def assert_same_session(got: Session, want: Session) -> None:

@@ -10,6 +10,22 @@ import pandas as pd
 from contactguard.recordings.session import Session, SessionMeta, channel_name
 
 
+# the ROS 2 message definition of std_msgs/msg/Float64MultiArray, as a lab's
+# interrogator node registers it (mcap_ros2's writer needs the full text)
+FLOAT64_MULTIARRAY = """std_msgs/MultiArrayLayout layout
+float64[] data
+================================================================================
+MSG: std_msgs/MultiArrayLayout
+std_msgs/MultiArrayDimension[] dim
+uint32 data_offset
+================================================================================
+MSG: std_msgs/MultiArrayDimension
+string label
+uint32 size
+uint32 stride
+"""
+
+
 def synthetic_session(
     session_id: str = "s0",
     *,
