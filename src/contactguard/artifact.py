@@ -240,9 +240,13 @@ class ModelArtifact:
             )
         return self.predict(table[self.feature_columns].to_numpy(dtype=np.float32))
 
+    @property
+    def name(self) -> str:
+        """How messages name the model: its URI, and its registry version if it has one."""
+        return self.uri + (f" version {self.version}" if self.version else "")
+
     def describe(self) -> str:
-        v = f" version {self.version}" if self.version else ""
-        return f"{self.uri}{v} ({self.library}, {len(self.channel_names)} channels, {len(self.feature_columns)} features)"
+        return f"{self.name} ({self.library}, {len(self.channel_names)} channels, {len(self.feature_columns)} features)"
 
 
 def load(uri: str | Path, tracking_uri: str | None = None, n_threads: int = 1) -> ModelArtifact:

@@ -9,10 +9,10 @@ from __future__ import annotations
 
 from contactguard.dataset.features import as_spec
 from contactguard.errors import ModelError
-from contactguard.artifact import ModelArtifact as OnlineModel
+from contactguard.artifact import ModelArtifact
 
 
-def require_stream_inputs(model: OnlineModel, stream: str) -> None:
+def require_stream_inputs(model: ModelArtifact, stream: str) -> None:
     """Refuse ``model`` when its feature spec needs inputs ``stream`` does not carry.
 
     ``stream`` names the source in the message, e.g. ``"runner.stream.kind=udp"``.

@@ -40,7 +40,7 @@ def check_features(model: ModelArtifact) -> ModelArtifact:
     from contactguard.dataset.features import as_spec, make_transform
     from contactguard.errors import DatasetError
 
-    name = model.uri + (f" version {model.version}" if model.version else "")
+    name = model.name
     try:
         spec = as_spec(model.features)
         ref = spec.reference_wavelength_nm

@@ -22,7 +22,7 @@ import numpy as np
 
 from contactguard.decision import Hysteresis, Thresholds
 from contactguard.online.config import RunnerConfig, ThresholdsConfig
-from contactguard.artifact import ModelArtifact as OnlineModel
+from contactguard.artifact import ModelArtifact
 from contactguard.online.guard import IMPLAUSIBLE, LOST, SampleGuard, plausible_range
 from contactguard.online.osc import OscOut
 from contactguard.online.predictor import Predictor, select_predictor
@@ -64,7 +64,7 @@ class Detector:
 
     def __init__(
         self,
-        model: OnlineModel,
+        model: ModelArtifact,
         predictor: Predictor,
         thresholds: Thresholds,
         guard: SampleGuard | None = None,
@@ -162,17 +162,17 @@ class Detector:
             self.guard.reset()
 
 
-def resolve_thresholds(model: OnlineModel, fallback: ThresholdsConfig) -> tuple[Thresholds, str]:
+def resolve_thresholds(model: ModelArtifact, fallback: ThresholdsConfig) -> tuple[Thresholds, str]:
     """The model's own thresholds win; the config's are for a model without them."""
     if model.thresholds is not None:
         return model.thresholds, "the model's"
     return Thresholds(on=fallback.on, off=fallback.off, min_hold_s=fallback.min_hold_s), "runner.thresholds (the model has none)"
 
 
-def build_detector(model: OnlineModel, cfg: RunnerConfig, fill_nan_max_samples: int = FILL_NAN_MAX_SAMPLES) -> tuple[Detector, list[str]]:
+def build_detector(model: ModelArtifact, cfg: RunnerConfig, fill_nan_max_samples: int = FILL_NAN_MAX_SAMPLES) -> tuple[Detector, list[str]]:
     """The detector for ``model`` with ``cfg``; lost peaks are held for up to
     ``fill_nan_max_samples`` samples, ingest's ``source.fill_nan_max_samples``."""
-    where = model.uri + (f" version {model.version}" if model.version else "")
+    where = model.name
     range_nm = plausible_range(model.meta.wavelength_range_nm, model.channel_names, cfg.plausibility.margin_nm, where)
     guard = SampleGuard(len(model.channel_names), range_nm, fill_nan_max_samples)
     selection = select_predictor(model.onnx_bytes, len(model.feature_columns), cfg.predictor)
