@@ -14,7 +14,8 @@ setup: $(VENV)/.installed
 $(VENV)/.installed: pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	@echo "installing contactguard and its dependencies into $(VENV) (about 3 minutes on a fresh machine; pip lists each package)"
+	$(BIN)/python -m pip install --progress-bar on -e '.[dev]'
 	@touch $@
 
 run: setup

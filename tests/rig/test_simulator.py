@@ -203,7 +203,7 @@ def _tiny_params(tmp: Path) -> None:
     (tmp / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
 
 
-def test_generate_writes_mcap_sessions_that_read_back(tmp_path: Path) -> None:
+def test_generate_writes_mcap_sessions_that_read_back(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from contactguard.recordings import mcap_io
 
     cfg = tiny_config(offline_duration_s=2.0, unseen=[])
@@ -211,6 +211,11 @@ def test_generate_writes_mcap_sessions_that_read_back(tmp_path: Path) -> None:
     out.mkdir()
     summary = generate(cfg, out, "mcap")
     assert summary["offline_samples"] == 200 and summary["unseen_samples"] == 0
+    # the simulator says what it is doing: a line to start, then one per session written
+    progress = capsys.readouterr().err.splitlines()
+    assert progress[0].startswith(f"simulate: {len(summary['sessions'])} sessions")
+    assert progress[1:] == [line for line in progress[1:] if line.startswith("simulate: 1/1 sessions (")]
+    assert len(progress) == 1 + len(summary["sessions"])
     assert summary["solves_per_s"] > 0 and summary["bytes"] > 0
     (path,) = sorted(out.glob("*.mcap"))
     session, _ = mcap_io.read_session(path)

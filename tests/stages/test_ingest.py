@@ -189,3 +189,31 @@ def test_stage_writes_tables_and_report_and_a_failing_run_leaves_them_intact(in_
     assert "lab/c.mcap: file header: not an MCAP file" in out.stderr
     assert _digest(interim) == before and report_path.read_text() == report_before
     assert not [p for p in (in_tmp_project / "data").iterdir() if p.name != "interim"]  # no staged leftovers
+
+
+def test_lost_peaks_of_many_sessions_are_one_summary_line_not_a_warning_each(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    # given three sessions, each with a short run of lost peaks (a simulator's ordinary dropouts),
+    # and one with a repeated row (a real fault)
+    import numpy as np
+
+    from contactguard.recordings.ingest import repair_summary
+
+    lab = tmp_path / "lab"
+    for i in range(3):
+        s = synthetic_session(f"s{i}", placement_id=f"p{i}", seed=i)
+        s.fbg.iloc[10 + i : 12 + i, 2] = np.nan  # two lost peaks in one channel
+        csv_io.write_session(s, lab / f"s{i}")
+    lines = (lab / "s0" / "fbg.csv").read_text().splitlines()
+    lines.insert(40, lines[40])
+    (lab / "s0" / "fbg.csv").write_text("\n".join(lines) + "\n")
+    # when they are ingested
+    with caplog.at_level("WARNING", logger="contactguard.recordings"):
+        report = ingest(folder_source(lab), tmp_path / "out", progress=False)
+    # then only the real fault is a warning, naming its file
+    warned = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert len(warned) == 1 and "repeat an earlier t_ns" in warned[0] and str(lab / "s0") in warned[0]
+    # and the lost peaks are one line for all sessions, while the report keeps each session's count
+    summary = repair_summary(report)
+    assert len(summary) == 1
+    assert summary[0].startswith("held 6 lost FBG peak(s) at the last valid value in 3 of 3 session(s)")
+    assert sorted(r["count"] for r in report["repairs"] if r["kind"] == "nan_filled") == [2, 2, 2]

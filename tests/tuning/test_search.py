@@ -66,3 +66,30 @@ def test_dask_backend_gives_the_local_scores(offline) -> None:
         for kind in ("kfold", "grouped"):
             np.testing.assert_array_equal(a.scores[kind].folds, b.scores[kind].folds)
             np.testing.assert_array_equal(a.scores[kind].log_loss, b.scores[kind].log_loss)
+
+
+def test_a_search_says_how_it_is_getting_on(offline, capsys: pytest.CaptureFixture[str]) -> None:
+    # given the test grid, when one library is searched
+    p = stage_params()
+    folds = make_folds(offline.groups, p.cv, p.seed)
+    r = two_stage_search("xgboost", folds, LocalExecutor(offline.X, offline.y, folds), p.tune.stage1, p.tune.stage2, "grouped", p.seed, 1)
+    # then each stage announces its fits and reports its best, on stderr
+    lines = capsys.readouterr().err.splitlines()
+    assert len(lines) == 4 and all(line.startswith("tune xgboost: stage ") for line in lines)
+    assert f"{len(r.stage1)} configuration(s) x 8 folds = {8 * len(r.stage1)} fits" in lines[0]
+    assert f"best {r.chosen.knobs.label()}, grouped" in lines[3]
+
+
+def test_the_dask_backend_without_dask_installed_is_one_line_naming_the_extra(offline, monkeypatch: pytest.MonkeyPatch) -> None:
+    import sys
+
+    from contactguard.errors import ConfigError
+
+    # given no distributed package (the optional 'dask' extra)
+    monkeypatch.setitem(sys.modules, "distributed", None)
+    p = stage_params(backend="dask", dask_workers=2)
+    folds = make_folds(offline.groups, p.cv, p.seed)
+    # when the dask backend is asked for, then the error names the extra and the alternative
+    with pytest.raises(ConfigError, match=r"pip install 'contactguard\[dask\]'.*tune.backend=local"):
+        with executor(p.tune, offline.X, offline.y, folds):
+            pass

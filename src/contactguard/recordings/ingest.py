@@ -28,7 +28,7 @@ from contactguard import paths
 from contactguard.errors import ConfigError, RecordingError
 from contactguard.recordings import csv_io, mcap_io
 from contactguard.recordings.config import SourceConfig
-from contactguard.recordings.issues import Issue
+from contactguard.recordings.issues import CONFIGURED_REPAIRS, Issue
 from contactguard.recordings.manifest import read_manifest
 from contactguard.recordings.reading import ReadOptions
 from contactguard.recordings.session import GROUND_TRUTH_COLUMNS, Session, motor_columns
@@ -211,6 +211,29 @@ def _progress(total: int, enabled: bool) -> Iterator[Any]:
         yield lambda desc: progress.update(task, advance=1, description=desc)
 
 
+def repair_summary(report: dict[str, Any]) -> list[str]:
+    """One line per kind of routine repair (``CONFIGURED_REPAIRS``: short runs of
+    lost peaks held) over every session of an ingest ``report``; the per-session
+    entries stay in ``report["repairs"]``. Other repairs are warned about one by
+    one as they are found."""
+    lines = []
+    for kind in CONFIGURED_REPAIRS:
+        entries = [r for r in report["repairs"] if r["kind"] == kind]
+        if not entries:
+            continue
+        n = sum(int(r["count"]) for r in entries)
+        files = len({r["file"] for r in entries})
+        if kind == "nan_filled":
+            lines.append(
+                f"held {n} lost FBG peak(s) at the last valid value in {files} of {report['n_sessions']} session(s) "
+                f"(runs of at most {report['source']['fill_nan_max_samples']} samples, source.fill_nan_max_samples; "
+                "per session under 'repairs' in the ingest report)"
+            )
+        else:
+            lines.append(f"repaired {kind} {n} time(s) in {files} session(s)")
+    return lines
+
+
 def ingest(source: SourceConfig, out_dir: Path, *, root: Path | None = None, progress: bool = True) -> dict[str, Any]:
     """Read every session of ``source`` into Parquet tables under ``out_dir``.
 
@@ -243,7 +266,13 @@ def ingest(source: SourceConfig, out_dir: Path, *, root: Path | None = None, pro
         for rec in recordings:
             session, found = read_recording(rec, source, manifest.get(rec.key))
             for issue in found:
-                if issue.action == "repaired":
+                if issue.action != "repaired":
+                    continue
+                if issue.kind in CONFIGURED_REPAIRS:
+                    # lost peaks are ordinary data: one summary line for all
+                    # sessions (repair_summary), the detail in the report
+                    log.debug("repaired: %s", issue.line())
+                else:
                     log.warning("repaired: %s", issue.line())
             issues.extend(found)
             meta = session.meta
@@ -321,7 +350,7 @@ def ingest(source: SourceConfig, out_dir: Path, *, root: Path | None = None, pro
         counts[i.kind] += i.count
     formats = Counter(r.format for r in recordings)
     return {
-        "source": {"kind": source.kind, "path": str(root), "strict": source.strict},
+        "source": {"kind": source.kind, "path": str(root), "strict": source.strict, "fill_nan_max_samples": source.fill_nan_max_samples},
         "n_sessions": len(session_rows),
         "n_mcap": formats.get("mcap", 0),
         "n_csv": formats.get("csv", 0),

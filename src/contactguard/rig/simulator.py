@@ -11,7 +11,7 @@ from __future__ import annotations
 import multiprocessing
 import time
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from contactguard.console import progress
 from contactguard.recordings.session import Session, SessionMeta
 from contactguard.rig.camera import Camera
 from contactguard.rig.config import SimConfig
@@ -369,13 +370,29 @@ def generate(cfg: SimConfig, out_dir: Path, fmt: str = "mcap", workers: int | No
     n_workers = max(1, min(workers or cfg.workers, len(plans)))
     # longest first, so two workers finish together
     jobs = sorted(enumerate(plans), key=lambda ip: -ip[1].duration_s)
+    total_s = sum(p.duration_s for p in plans)
+    done_s = 0.0
+    results: list[dict[str, Any]] = []
+
+    def finished(row: dict[str, Any], duration_s: float) -> None:
+        nonlocal done_s
+        results.append(row)
+        done_s += duration_s
+        progress(
+            f"simulate: {len(results)}/{len(plans)} sessions ({row['session_id']}), "
+            f"{done_s:.0f} of {total_s:.0f} s of recording, {time.perf_counter() - t_start:.0f} s elapsed"
+        )
+
+    progress(f"simulate: {len(plans)} sessions ({total_s:.0f} s of recording) on {n_workers} worker(s)")
     if n_workers == 1:
-        results = [_write_one(p, cfg, rig, i, str(out_dir), fmt) for i, p in jobs]
+        for i, p in jobs:
+            finished(_write_one(p, cfg, rig, i, str(out_dir), fmt), p.duration_s)
     else:
         ctx = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx, initializer=_worker_init) as pool:
-            futures = [pool.submit(_write_one, p, cfg, rig, i, str(out_dir), fmt) for i, p in jobs]
-            results = [f.result() for f in futures]
+            futures = {pool.submit(_write_one, p, cfg, rig, i, str(out_dir), fmt): p for i, p in jobs}
+            for f in as_completed(futures):
+                finished(f.result(), futures[f].duration_s)
     results.sort(key=lambda r: r["session_id"])
     return summarise(results, time.perf_counter() - t_start, n_workers, fmt)
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 from contactguard import paths
 from contactguard.config import load_params
 from contactguard.io import atomic_path, write_json_atomically
-from contactguard.recordings.ingest import ingest
+from contactguard.recordings.ingest import ingest, repair_summary
 from contactguard.tracking.runs import stage_run
 
 
@@ -31,6 +31,8 @@ def main() -> None:
             }
         )
         mlflow.log_dict(report, "ingest.json")
+    for line in repair_summary(report):
+        print(line)
     print(
         f"ingested {report['n_sessions']} session(s): {report['n_fbg']} FBG samples, {report['n_frames']} frames, "
         f"{report['n_repairs']} repair(s); see {paths.INGEST_REPORT}"

@@ -42,10 +42,22 @@ class DaskExecutor:
         return list(self.client.gather(futures))
 
 
+def _distributed() -> tuple[Any, Any]:
+    """``distributed.Client`` and ``LocalCluster``; the ``dask`` extra is optional."""
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise ConfigError(
+            "tune.backend=dask needs Dask's distributed scheduler, which is not installed; "
+            "pip install 'contactguard[dask]' (or -e '.[dask]' in a clone), or set tune.backend=local"
+        ) from None
+    return Client, LocalCluster
+
+
 @contextlib.contextmanager
 def dask_client(cfg: TuneConfig) -> Iterator[Any]:
     """A client of ``cfg.dask_address``, or of a LocalCluster started for the block."""
-    from distributed import Client, LocalCluster
+    Client, LocalCluster = _distributed()
 
     if cfg.dask_address:
         try:

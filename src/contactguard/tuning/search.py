@@ -23,6 +23,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from contactguard.console import progress
 from contactguard.learners import build
 from contactguard.learners.base import Knobs
 from contactguard.tuning.config import Stage1Grid, Stage2Grid
@@ -232,17 +233,21 @@ def two_stage_search(
 ) -> SearchResult:
     """Run both stages; the chosen configuration is stage 2's best (the paper's Table 1)."""
     t0 = time.perf_counter()
-    s1 = evaluate(library, stage1_configs(stage1), folds, executor, seed, n_threads, stage=1)
-    best1 = choose(s1, select_by)
-    s2 = evaluate(
-        library,
-        stage2_configs(stage2, best1.knobs.n_estimators, best1.knobs.max_depth),
-        folds,
-        executor,
-        seed,
-        n_threads,
-        stage=2,
-    )
+    n_folds = sum(len(folds[kind]) for kind in KINDS)
+
+    def run_stage(stage: int, configs: list[Knobs]) -> tuple[list[ConfigResult], ConfigResult]:
+        t = time.perf_counter()
+        progress(f"tune {library}: stage {stage} of 2, {len(configs)} configuration(s) x {n_folds} folds = {len(configs) * n_folds} fits")
+        results = evaluate(library, configs, folds, executor, seed, n_threads, stage=stage)
+        best = choose(results, select_by)
+        progress(
+            f"tune {library}: stage {stage} done in {time.perf_counter() - t:.0f} s; best {best.knobs.label()}, "
+            f"{select_by} {100 * best.scores[select_by].mean:.2f} %"
+        )
+        return results, best
+
+    s1, best1 = run_stage(1, stage1_configs(stage1))
+    s2, _ = run_stage(2, stage2_configs(stage2, best1.knobs.n_estimators, best1.knobs.max_depth))
     if on_result is not None:
         for r in (*s1, *s2):
             on_result(r)
