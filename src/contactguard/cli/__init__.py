@@ -2,9 +2,9 @@
 
 ``stage`` runs a DVC stage (``contactguard.stages``), ``config`` composes and
 checks ``params.yaml``; :mod:`.simulate`, :mod:`.online` (run, sonify, demo),
-:mod:`.summary` and :mod:`.registry` (models, promote) add theirs. Options
-given on the command line go through :func:`contactguard.config.with_overrides`;
-every user error is printed as one line by :func:`main`.
+:mod:`.summary`, :mod:`.registry` (models, promote) and :mod:`.vision`
+(vision inspect) add theirs. Options given on the command line go through
+:func:`contactguard.config.with_overrides`; every user error is printed as one line by :func:`main`.
 """
 
 from __future__ import annotations
@@ -69,9 +69,9 @@ def config_check() -> None:
     typer.echo("params.yaml matches conf/")
 
 
-from contactguard.cli import online, registry, simulate, summary  # noqa: E402 (they register on app)
+from contactguard.cli import online, registry, simulate, summary, vision  # noqa: E402 (they register on app)
 
-for _group in (simulate, online, summary, registry):
+for _group in (simulate, online, summary, registry, vision):
     _group.register(app)
 
 
@@ -81,6 +81,9 @@ def format_user_error(err: ContactguardError) -> str:
 
 
 def main() -> None:
+    from contactguard.console import quiet_libraries
+
+    quiet_libraries()
     try:
         # without standalone mode click returns a typer.Exit's code instead of exiting with it
         code = app(standalone_mode=False)
