@@ -1,5 +1,6 @@
-"""What the command line shows: Rich tables in one compact style, one-line
-progress of long steps, and the libraries' own chatter kept down."""
+"""What the command line shows: Rich tables in one compact style, the
+library's log lines (progress of long steps, repairs) plain on stderr, and
+other libraries' chatter kept down."""
 
 from __future__ import annotations
 
@@ -31,11 +32,37 @@ def compact_table(title: str, columns: Iterable[tuple[str, bool]]) -> Any:
     return table
 
 
-def progress(message: str) -> None:
-    """One line saying how a long step is getting on (a simulated session
-    written, a search stage done), on stderr and flushed at once, so that it
-    shows as it happens under ``dvc repro`` too, where no bar is drawn."""
-    print(message, file=sys.stderr, flush=True)
+LOG_LEVEL_ENV = "CONTACTGUARD_LOG_LEVEL"
+
+
+class _PlainFormatter(logging.Formatter):
+    """The message alone; ``warning: `` or ``error: `` before one of those levels."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        text = record.getMessage()
+        if record.levelno >= logging.WARNING:
+            return f"{record.levelname.lower()}: {text}"
+        return text
+
+
+def configure_logging(stream: Any = None) -> None:
+    """Show the ``contactguard`` loggers on stderr, one plain line each.
+
+    The library says how a long step is getting on at INFO (the simulator per
+    session, the search per stage) and what it repaired at WARNING; the
+    ``contactguard`` command calls this once. ``CONTACTGUARD_LOG_LEVEL=DEBUG``
+    also shows the detail (each session's lost peaks held at ingest),
+    ``WARNING`` only what went wrong.
+    """
+    logger = logging.getLogger("contactguard")
+    if any(getattr(h, "_contactguard", False) for h in logger.handlers):
+        return
+    handler = logging.StreamHandler(stream or sys.stderr)
+    handler.setFormatter(_PlainFormatter())
+    handler._contactguard = True  # type: ignore[attr-defined]
+    logger.addHandler(handler)
+    level = os.environ.get(LOG_LEVEL_ENV, "INFO").upper()
+    logger.setLevel(level if level in logging.getLevelNamesMapping() else "INFO")
 
 
 def quiet_libraries() -> None:

@@ -203,16 +203,17 @@ def _tiny_params(tmp: Path) -> None:
     (tmp / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
 
 
-def test_generate_writes_mcap_sessions_that_read_back(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_generate_writes_mcap_sessions_that_read_back(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
     from contactguard.recordings import mcap_io
 
     cfg = tiny_config(offline_duration_s=2.0, unseen=[])
     out = tmp_path / "sim"
     out.mkdir()
-    summary = generate(cfg, out, "mcap")
+    with caplog.at_level("INFO", logger="contactguard.rig"):
+        summary = generate(cfg, out, "mcap")
     assert summary["offline_samples"] == 200 and summary["unseen_samples"] == 0
     # the simulator says what it is doing: a line to start, then one per session written
-    progress = capsys.readouterr().err.splitlines()
+    progress = [r.getMessage() for r in caplog.records if r.name == "contactguard.rig"]
     assert progress[0].startswith(f"simulate: {len(summary['sessions'])} sessions")
     assert progress[1:] == [line for line in progress[1:] if line.startswith("simulate: 1/1 sessions (")]
     assert len(progress) == 1 + len(summary["sessions"])

@@ -68,13 +68,14 @@ def test_dask_backend_gives_the_local_scores(offline) -> None:
             np.testing.assert_array_equal(a.scores[kind].log_loss, b.scores[kind].log_loss)
 
 
-def test_a_search_says_how_it_is_getting_on(offline, capsys: pytest.CaptureFixture[str]) -> None:
+def test_a_search_says_how_it_is_getting_on(offline, caplog: pytest.LogCaptureFixture) -> None:
     # given the test grid, when one library is searched
     p = stage_params()
     folds = make_folds(offline.groups, p.cv, p.seed)
-    r = two_stage_search("xgboost", folds, LocalExecutor(offline.X, offline.y, folds), p.tune.stage1, p.tune.stage2, "grouped", p.seed, 1)
-    # then each stage announces its fits and reports its best, on stderr
-    lines = capsys.readouterr().err.splitlines()
+    with caplog.at_level("INFO", logger="contactguard.tuning"):
+        r = two_stage_search("xgboost", folds, LocalExecutor(offline.X, offline.y, folds), p.tune.stage1, p.tune.stage2, "grouped", p.seed, 1)
+    # then each stage announces its fits and reports its best
+    lines = [rec.getMessage() for rec in caplog.records if rec.name == "contactguard.tuning"]
     assert len(lines) == 4 and all(line.startswith("tune xgboost: stage ") for line in lines)
     assert f"{len(r.stage1)} configuration(s) x 8 folds = {8 * len(r.stage1)} fits" in lines[0]
     assert f"best {r.chosen.knobs.label()}, grouped" in lines[3]

@@ -81,9 +81,10 @@ def format_user_error(err: ContactguardError) -> str:
 
 
 def main() -> None:
-    from contactguard.console import quiet_libraries
+    from contactguard.console import configure_logging, quiet_libraries
 
     quiet_libraries()
+    configure_logging()
     try:
         # without standalone mode click returns a typer.Exit's code instead of exiting with it
         code = app(standalone_mode=False)

@@ -8,6 +8,7 @@ the whole dataset (MCAP or CSV) with worker processes over sessions.
 
 from __future__ import annotations
 
+import logging
 import multiprocessing
 import time
 from collections.abc import Callable
@@ -19,7 +20,6 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from contactguard.console import progress
 from contactguard.recordings.session import Session, SessionMeta
 from contactguard.rig.camera import Camera
 from contactguard.rig.config import SimConfig
@@ -27,6 +27,9 @@ from contactguard.rig.fbg import ambient_temperature_k, hand_warming_k, interrog
 from contactguard.rig.kernel import ABSENT, shape_from_row, shape_row, solve_sequence
 from contactguard.rig.mechanics import contact_scale
 from contactguard.rig.scenarios import Rig, SessionPlan, build_rig, command_profile, finger_at, plan_sessions
+
+# progress of a long run, one line each (the contactguard command shows INFO)
+log = logging.getLogger("contactguard.rig")
 
 MOTOR_NAMES = ["left", "right"]
 # Device clock of the first session: 2024-05-29T16:26:40Z; each session an hour later.
@@ -378,12 +381,12 @@ def generate(cfg: SimConfig, out_dir: Path, fmt: str = "mcap", workers: int | No
         nonlocal done_s
         results.append(row)
         done_s += duration_s
-        progress(
-            f"simulate: {len(results)}/{len(plans)} sessions ({row['session_id']}), "
-            f"{done_s:.0f} of {total_s:.0f} s of recording, {time.perf_counter() - t_start:.0f} s elapsed"
+        log.info(
+            "simulate: %d/%d sessions (%s), %.0f of %.0f s of recording, %.0f s elapsed",
+            len(results), len(plans), row["session_id"], done_s, total_s, time.perf_counter() - t_start,
         )
 
-    progress(f"simulate: {len(plans)} sessions ({total_s:.0f} s of recording) on {n_workers} worker(s)")
+    log.info("simulate: %d sessions (%.0f s of recording) on %d worker(s)", len(plans), total_s, n_workers)
     if n_workers == 1:
         for i, p in jobs:
             finished(_write_one(p, cfg, rig, i, str(out_dir), fmt), p.duration_s)

@@ -16,6 +16,7 @@ seeds and so the same scores.
 from __future__ import annotations
 
 import itertools
+import logging
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -23,11 +24,13 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from contactguard.console import progress
 from contactguard.learners import build
 from contactguard.learners.base import Knobs
 from contactguard.tuning.config import Stage1Grid, Stage2Grid
 from contactguard.tuning.cv import KINDS, Folds
+
+# progress of a long run, one line each (the contactguard command shows INFO)
+log = logging.getLogger("contactguard.tuning")
 
 MEAN_DECIMALS = 4
 
@@ -237,12 +240,12 @@ def two_stage_search(
 
     def run_stage(stage: int, configs: list[Knobs]) -> tuple[list[ConfigResult], ConfigResult]:
         t = time.perf_counter()
-        progress(f"tune {library}: stage {stage} of 2, {len(configs)} configuration(s) x {n_folds} folds = {len(configs) * n_folds} fits")
+        log.info("tune %s: stage %d of 2, %d configuration(s) x %d folds = %d fits", library, stage, len(configs), n_folds, len(configs) * n_folds)
         results = evaluate(library, configs, folds, executor, seed, n_threads, stage=stage)
         best = choose(results, select_by)
-        progress(
-            f"tune {library}: stage {stage} done in {time.perf_counter() - t:.0f} s; best {best.knobs.label()}, "
-            f"{select_by} {100 * best.scores[select_by].mean:.2f} %"
+        log.info(
+            "tune %s: stage %d done in %.0f s; best %s, %s %.2f %%",
+            library, stage, time.perf_counter() - t, best.knobs.label(), select_by, 100 * best.scores[select_by].mean,
         )
         return results, best
 
