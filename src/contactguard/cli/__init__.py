@@ -4,7 +4,9 @@
 checks ``params.yaml``; :mod:`.simulate`, :mod:`.online` (run, sonify, demo),
 :mod:`.summary`, :mod:`.registry` (models, promote) and :mod:`.vision`
 (vision inspect) add theirs. Options given on the command line go through
-:func:`contactguard.config.with_overrides`; every user error is printed as one line by :func:`main`.
+:func:`contactguard.config.with_overrides`; every user error is printed as
+one line by :func:`main`, which also sets up the console
+(:mod:`contactguard.console`: log lines, MLflow kept quiet).
 """
 
 from __future__ import annotations
