@@ -300,6 +300,7 @@ evaluate:
     seed: 0
   sample_threshold: 0.5
   roc_points: 200
+  promote: auto
 runner:
   model_uri: models:/contactguard-collision@champion
   predictor: auto

@@ -24,3 +24,7 @@ intervals:
   seed: 0
 sample_threshold: 0.5
 roc_points: 200
+# who moves the aliases champion/candidate (every model is registered anyway):
+# auto = a workspace run (dvc repro, make run) does, a DVC experiment (dvc exp
+# run) does not; always = experiments too; never = only 'contactguard promote'
+promote: auto

@@ -249,6 +249,51 @@ class ModelArtifact:
         return f"{self.name} ({self.library}, {len(self.channel_names)} channels, {len(self.feature_columns)} features)"
 
 
+def _same(a: Any, b: Any) -> bool:
+    """Equal, floats to 1e-9 (a feature spec read back from JSON or YAML)."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool) and not isinstance(b, bool):
+        return bool(np.isclose(float(a), float(b), rtol=1e-9, atol=0.0))
+    return bool(a == b)
+
+
+def check_dataset(model: ModelArtifact, spec: dict[str, Any], where: str) -> None:
+    """Refuse a model whose reference (channel layout, feature columns, feature spec
+    in its metadata) differs from the dataset's ``spec`` (``dataset.json``, named
+    ``where``): its figures on that dataset would mean nothing."""
+    m_ch, d_ch = model.channel_names, [str(c) for c in spec.get("channel_names") or []]
+    m_f, d_f = model.feature_columns, [str(c) for c in spec.get("feature_columns") or []]
+    why = None
+    if "channel_names" in spec and m_ch != d_ch:
+        if len(m_ch) != len(d_ch):
+            why = f"{len(m_ch)} channels against {len(d_ch)}"
+        elif sorted(m_ch) == sorted(d_ch):
+            why = "the same channels in another order"
+        else:
+            why = f"channels differ (model has {sorted(set(m_ch) - set(d_ch))}, dataset has {sorted(set(d_ch) - set(m_ch))})"
+    elif m_f != d_f:
+        if len(m_f) != len(d_f):
+            why = f"{len(m_f)} feature columns against {len(d_f)}"
+        else:
+            diff = next(i for i, (a, b) in enumerate(zip(m_f, d_f, strict=True)) if a != b)
+            why = f"feature column {diff} is {m_f[diff]!r} in the model, {d_f[diff]!r} in the dataset"
+    elif "features" in spec and not _same(model.features, spec["features"]):
+        keys = sorted(
+            k for k in set(model.features or {}) | set(spec["features"] or {})
+            if not _same((model.features or {}).get(k), (spec["features"] or {}).get(k))
+        ) if isinstance(model.features, dict) and isinstance(spec["features"], dict) else []
+        why = "the feature spec differs" + (f" ({', '.join(keys[:4])})" if keys else "")
+    if why is not None:
+        raise ModelError(
+            f"model {model.name} ({len(m_ch)} channels, {len(m_f)} features) does not fit dataset {where} "
+            f"({len(d_ch)} channels, {len(d_f)} features): {why}; retrain it on this dataset ('dvc repro train') "
+            "or evaluate it on the dataset it was trained on"
+        )
+
+
 def load(uri: str | Path, tracking_uri: str | None = None, n_threads: int = 1) -> ModelArtifact:
     """Load and verify the model at ``uri``: a model folder or a registry URI."""
     text = str(uri)

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from support.world import FEATURES, train_tiny_model, tune_report, unseen_sessions
+from support.world import CHANNELS, FEATURES, train_tiny_model, tune_report, unseen_sessions
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -32,7 +32,7 @@ def make_project(registry_uri: str, tmp_path: Path) -> Callable[..., Path]:
         processed = tmp_path / "data/processed"
         processed.mkdir(parents=True, exist_ok=True)
         unseen_sessions().to_parquet(processed / "unseen.parquet", index=False)
-        (processed / "dataset.json").write_text(json.dumps({"feature_columns": FEATURES, "channel_names": [], "label": "label"}))
+        (processed / "dataset.json").write_text(json.dumps({"feature_columns": FEATURES, "channel_names": CHANNELS, "features": {"kind": "synthetic"}, "label": "label"}))
         for lib, spec in libraries.items():
             train_tiny_model(
                 tmp_path / "models", lib, seed=spec.get("seed", 0), noise_labels=spec.get("noise", False),

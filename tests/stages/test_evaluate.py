@@ -67,12 +67,18 @@ def test_winner_becomes_champion_a_failing_winner_only_candidate(
     client = registry.connect(registry_uri)
     champion = registry.alias_version(client, NAME, "champion")
     assert champion == str(good["version"]) == str(metrics["registry"]["champion_version"])
-    tags = client.get_model_version(NAME, champion).tags
-    assert tags["library"] == "sklearn_gbm" and float(tags["cv_score"]) == 0.90 and tags["gates_passed"] == "true"
+    mv = client.get_model_version(NAME, champion)
+    tags = mv.tags
+    # a handful of tags a person filters on; the figures are in the description
+    assert set(tags) == set(registry.VERSION_TAGS)
+    assert (tags["library"], tags["gates_passed"], tags["role"], tags["experiment"]) == ("sklearn_gbm", "true", "champion", "workspace")
+    assert tags["layout"] == "9 channels, 3 features"
     assert client.get_model_version(NAME, str(noise["version"])).tags["gates_passed"] == "false"
-    # one tag per headline figure, its interval beside the value
     lo, hi = o["balanced_accuracy_ci95"]
-    assert tags["unseen.balanced_accuracy"] == f"{o['balanced_accuracy']:.4g} [{lo:.4g}, {hi:.4g}]"
+    assert f"| balanced accuracy | {o['balanced_accuracy']:.3f} | [{lo:.3f}, {hi:.3f}] |" in mv.description
+    assert "CV (grouped) 0.9000" in mv.description and "champion (was none), by evaluate stage in run" in mv.description
+    assert client.get_run(tags["evaluate_run"]).data.metrics["cv_score"] == 0.90
+    assert "contactguard promote" in client.get_registered_model(NAME).description
 
     figures = sorted(p.name for p in (root / "reports/figures/evaluate").iterdir())
     assert figures == ["confusion.png", "per_kind.png", "roc.png", "timeline_sklearn_gbm.png", "timeline_sklearn_hist.png"]

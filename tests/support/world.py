@@ -15,6 +15,7 @@ from contactguard.artifact import ModelMetadata, write_model
 
 ROOT = Path(__file__).resolve().parents[2]
 FEATURES = ["f0", "f1", "f2"]
+CHANNELS = [f"f{i}_n{j}" for i in range(3) for j in range(3)]  # the tiny models' sensor layout
 RATE_HZ = 100.0
 LAG_SAMPLES = 3  # the camera label starts this many samples after the true contact
 
@@ -72,6 +73,7 @@ def train_tiny_model(
     noise_labels: bool = False,
     thresholds: dict | None = None,
     out_of_fold: dict | None = None,
+    channel_names: list[str] | None = None,
 ) -> tuple[Path, object]:
     """A real GradientBoostingClassifier on offline-like data, written as
     docs/architecture.md's models/<library>/ (model.onnx + metadata.json).
@@ -97,7 +99,7 @@ def train_tiny_model(
     meta = ModelMetadata(
         library=library,
         feature_columns=FEATURES,
-        channel_names=[f"f{i}_n{j}" for i in range(3) for j in range(3)],
+        channel_names=channel_names or CHANNELS,
         features={"kind": "synthetic"},
         params={"n_estimators": 15, "max_depth": 2},
         data_hash=hashlib.sha256(offline.to_csv().encode()).hexdigest()[:16],

@@ -77,9 +77,13 @@ def test_promotion_records_the_previous_champion_and_a_history(registry_uri: str
     assert (first.previous, second.previous, back.previous) == (None, "1", "2")
     assert not again.changed
     assert registry.alias_version(client, NAME, "champion") == "1"
-    v2_tags = client.get_model_version(NAME, "2").tags
-    assert v2_tags["previous_champion"] == "1" and v2_tags["succeeded_by"] == "1"
-    assert client.get_model_version(NAME, "1").tags["previous_champion"] == "2"
+    # each version's role, and its description's history lines, say what happened to it
+    v1_mv, v2_mv = client.get_model_version(NAME, "1"), client.get_model_version(NAME, "2")
+    assert (v1_mv.tags["role"], v2_mv.tags["role"]) == ("champion", "former-champion")
+    v2_history = v2_mv.description.split("**History**")[1]
+    assert ": champion (was version 1), by pytest: better" in v2_history
+    assert "no longer champion, succeeded by version 1 (by pytest)" in v2_history
+    assert v1_mv.description.split("**History**")[1].count("champion (was") == 2
     # the history keeps what the overwritten tags no longer say
     hist = registry.history(client, NAME)
     assert [(e["version"], e["previous"], e["reason"]) for e in hist] == [

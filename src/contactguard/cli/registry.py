@@ -26,12 +26,17 @@ def _client_and_name(name: str | None) -> tuple[Any, str, str]:
     return registry.connect(uri), name or mlflow_cfg.registered_model, uri
 
 
-def _f(tags: dict[str, str], key: str, fmt: str) -> str:
-    try:
-        # a headline tag reads "value [lo, hi]" (evaluation.publish); the table shows the value
-        return format(float(str(tags[key]).split()[0]), fmt)
-    except (KeyError, ValueError, IndexError):
-        return "-"
+def _f(figures: dict[str, float], key: str, fmt: str) -> str:
+    v = figures.get(key)
+    return "-" if v is None else format(v, fmt)
+
+
+def _layout(tags: dict[str, str]) -> str:
+    """``9 channels, 21 features`` -> ``9ch/21f`` (narrow), ``?`` for a version registered without it."""
+    parts = tags.get("layout", "").replace(",", "").split()
+    if len(parts) == 4 and parts[1] == "channels" and parts[3] == "features":
+        return f"{parts[0]}ch/{parts[2]}f"
+    return "?"
 
 
 def register(app: typer.Typer) -> None:
@@ -40,7 +45,7 @@ def register(app: typer.Typer) -> None:
         name: Annotated[str | None, typer.Option(help="registered model (default: mlflow.registered_model)")] = None,
         show_history: Annotated[bool, typer.Option("--history", help="also list every promotion to champion")] = False,
     ) -> None:
-        """List the registered versions, their scores and aliases."""
+        """List the registered versions: library, channel layout, scores, gates, experiment and aliases."""
         from rich.console import Console
 
         from contactguard.console import compact_table
@@ -55,41 +60,58 @@ def register(app: typer.Typer) -> None:
             (
                 ("ver", True),
                 ("library", False),
+                ("layout", False),
                 ("CV", True),
                 ("bal.acc", True),
-                ("p95 ms", True),
+                ("p95ms", True),
                 ("FA/min", True),
                 ("gates", False),
+                ("experiment", False),
                 ("aliases", False),
-                ("registered UTC", False),
+                ("registered", False),
             ),
         )
-        for mv in registry.list_versions(client, name):
+        versions = registry.list_versions(client, name)
+        for mv in versions:
             tags = dict(mv.tags or {})
+            figures = registry.version_figures(client, mv)
             gates = {"true": "pass", "false": "fail"}.get(tags.get("gates_passed", ""), "-")
-            created = dt.datetime.fromtimestamp(mv.creation_timestamp / 1000, dt.UTC).strftime("%Y-%m-%d %H:%M")
+            created = dt.datetime.fromtimestamp(mv.creation_timestamp / 1000, dt.UTC).strftime("%m-%d %H:%M")
             table.add_row(
                 str(mv.version),
                 tags.get("library", "-"),
-                _f(tags, "cv_score", ".4f"),
-                _f(tags, "unseen.balanced_accuracy", ".3f"),
-                _f(tags, "unseen.latency_p95_ms", ".0f"),
-                _f(tags, "unseen.false_alarms_per_min", ".2f"),
+                _layout(tags),
+                _f(figures, "cv_score", ".4f"),
+                _f(figures, "balanced_accuracy", ".3f"),
+                _f(figures, "latency_p95_ms", ".0f"),
+                _f(figures, "false_alarms_per_min", ".2f"),
                 gates,
+                tags.get("experiment", "-"),
                 ", ".join(sorted(by_version.get(str(mv.version), []))),
                 created,
             )
         console = Console()
         console.print(table)
+        layouts = {tags.get("layout") for tags in (dict(mv.tags or {}) for mv in versions) if tags.get("layout")}
+        if len(layouts) > 1:
+            console.print(
+                "layout: channels/features each version takes; they differ here, so a version only fits "
+                "a sensor and dataset of its own layout",
+                markup=False,
+                highlight=False,
+            )
         if show_history:
             entries = registry.history(client, name)
             if not entries:
                 console.print("no promotion to champion recorded yet", markup=False)
             for e in entries:
                 before = f"version {e['previous']}" if e.get("previous") else "none"
+                where = "".join(
+                    [f" in run {e['run_id']}" if e.get("run_id") else "", f" of experiment {e['experiment']}" if e.get("experiment") else ""]
+                )
                 console.print(
                     f"{e['at']}  version {e['version']} ({e.get('library') or '?'}) champion, was {before}; "
-                    f"by {e['by']}: {e['reason']}",
+                    f"by {e['by']}{where}: {e['reason']}",
                     markup=False,
                     highlight=False,
                 )
@@ -117,7 +139,7 @@ def register(app: typer.Typer) -> None:
         tags = dict(mv.tags or {})
         if alias == registry.CHAMPION and tags.get("gates_passed") == "false" and not force:
             raise RegistryError(
-                f"version {mv.version} of {name!r} failed the gates ({tags.get('gate_failures', 'see its tags')}); "
+                f"version {mv.version} of {name!r} failed the gates ({registry.gate_failures(client, mv)}); "
                 "pass --force to make it champion anyway"
             )
         promo = registry.promote(client, name, mv.version, alias, reason=reason, by=f"manual ({getpass.getuser()})")

@@ -1,8 +1,13 @@
-"""``contactguard summary``: the per-library table ``make run`` prints at the end."""
+"""``contactguard summary``: the per-library table ``make run`` prints at the end.
+
+The figures are the last evaluation's (``reports/metrics.json``); which version
+holds ``champion`` and ``candidate``, and which versions passed the gates, are
+read from the live registry, so a ``contactguard promote`` shows at once."""
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -50,7 +55,55 @@ def _with_ci(block: dict[str, Any], key: str, fmt: str, ci_fmt: str | None = Non
     return f"{_fmt(block.get(key), fmt)}\n{_ci(block, key, ci_fmt or fmt)}"
 
 
-def summary_table(metrics: dict[str, Any], promotion: dict[str, Any] | None) -> Any:
+@dataclass
+class Live:
+    """What the registry says now: aliases per version, and each version's tags."""
+
+    name: str
+    where: str
+    aliases: dict[str, str] = field(default_factory=dict)  # alias -> version
+    tags: dict[str, dict[str, str]] = field(default_factory=dict)  # version -> tags
+
+    def aliases_of(self, version: Any) -> list[str]:
+        return sorted(a for a, v in self.aliases.items() if v == _version(version))
+
+    @property
+    def champion(self) -> str | None:
+        return self.aliases.get("champion")
+
+
+def _version(v: Any) -> str | None:
+    if isinstance(v, (int, float)) and math.isfinite(v):
+        return str(int(v))
+    return None
+
+
+def read_live(name: str | None = None) -> Live | None:
+    """The registry's aliases and version tags; None when it holds no version yet."""
+    from contactguard.config import load_params
+    from contactguard.errors import RegistryError
+    from contactguard.tracking import registry
+
+    cfg = load_params().mlflow
+    uri = cfg.resolved_tracking_uri()
+    name = name or cfg.registered_model
+    if uri.startswith("sqlite:///") and not Path(uri.removeprefix("sqlite:///")).exists():
+        return None
+    client = registry.connect(uri)
+    try:
+        live = Live(name, uri, registry.aliases(client, name))
+        versions = registry.list_versions(client, name)
+    except RegistryError as err:
+        if "not found" in str(err):
+            return None
+        raise
+    if not versions:
+        return None
+    live.tags = {str(mv.version): dict(mv.tags or {}) for mv in versions}
+    return live
+
+
+def summary_table(metrics: dict[str, Any], promotion: dict[str, Any] | None, live: Live | None = None) -> Any:
     """A Rich table of the libraries in ``metrics`` (reports/metrics.json), 80
     columns wide: each headline value over its 95 % interval (latency: the p95's)."""
     from contactguard.console import compact_table
@@ -72,12 +125,10 @@ def summary_table(metrics: dict[str, Any], promotion: dict[str, Any] | None) -> 
     )
     for lib, m in libraries(metrics).items():
         o = m["overall"]
-        if m.get("champion"):
-            alias = "[bold green]champion[/]"
-        elif m.get("winner"):
-            alias = "[yellow]candidate[/]"
-        else:
-            alias = ""
+        held = live.aliases_of(m.get("version")) if live is not None else []
+        alias = ", ".join(
+            {"champion": "[bold green]champion[/]", "candidate": "[yellow]candidate[/]"}.get(a, a) for a in held
+        )
         table.add_row(
             lib,
             _fmt(m.get("version"), ".0f"),
@@ -121,7 +172,7 @@ def register(app: typer.Typer) -> None:
     def summary(
         metrics_path: Annotated[Path, typer.Option("--metrics", help="the evaluate stage's metrics")] = paths.METRICS,
     ) -> None:
-        """Per-library results of the last evaluation and which version is champion."""
+        """Per-library results of the last evaluation, which version is champion now, and what to do next."""
         from rich.console import Console
 
         if not metrics_path.exists():
@@ -133,8 +184,9 @@ def register(app: typer.Typer) -> None:
         promotion = _read_json(promotion_path) if promotion_path.exists() else None
         if not libraries(metrics):
             raise ContactguardError(f"{metrics_path}: holds no library results; rerun 'dvc repro evaluate'")
+        live = read_live()
         console = Console()
-        console.print(summary_table(metrics, promotion))
+        console.print(summary_table(metrics, promotion, live))
         console.print(summary_notes(metrics), markup=False, highlight=False)
         cv_gates = (promotion or {}).get("cv_gates") or {}
         if cv_gates.get("enabled"):
@@ -147,17 +199,57 @@ def register(app: typer.Typer) -> None:
                 markup=False,
                 highlight=False,
             )
-        champion = metrics.get("registry", {}).get("champion_version")
         if promotion:
-            console.print(promotion.get("message", ""), markup=False, highlight=False)
+            console.print(f"at the last evaluation: {promotion.get('message', '')}", markup=False, highlight=False)
             for lib, why in (promotion.get("failures_by_library") or {}).items():
                 if why and lib != promotion.get("winner"):
                     console.print(f"{lib} fails: {'; '.join(why)}", markup=False, highlight=False)
-            console.print(
-                f"load it with models:/{promotion['registered_model']}@champion"
-                if champion is not None
-                else "no version is champion: nothing for the runner to load until one passes the gates "
-                "or is promoted ('contactguard promote VERSION')",
-                markup=False,
-                highlight=False,
-            )
+        for line in registry_lines(metrics, live):
+            console.print(line, markup=False, highlight=False)
+
+
+def registry_lines(metrics: dict[str, Any], live: Live | None) -> list[str]:
+    """Which version is champion now, and the last line: what to do next."""
+    if live is None:
+        return [
+            "the registry holds no model version yet (mlflow.db missing or empty): run 'make run' "
+            "(or 'dvc repro') so the evaluate stage registers the trained models"
+        ]
+    libs = libraries(metrics)
+    ours = {_version(m.get("version")): lib for lib, m in libs.items()}
+    lines = []
+    champion = live.champion
+    if champion is not None:
+        tags = live.tags.get(champion, {})
+        origin = ", ".join(
+            x for x in (
+                tags.get("library"),
+                f"experiment {tags['experiment']}" if tags.get("experiment") else "",
+                f"commit {tags['git_commit'][:8]}" if tags.get("git_commit") else "",
+            ) if x
+        )
+        elsewhere = "" if champion in ours else "; not one of the versions above (promoted from another evaluation)"
+        lines.append(f"champion is version {champion} ({origin}): models:/{live.name}@champion{elsewhere}")
+        lines.append(
+            f"next: 'contactguard demo' to hear version {champion} on an unseen session, "
+            "'make ui' to browse the runs and versions (http://127.0.0.1:5000)"
+        )
+        return lines
+    passing = sorted(
+        (v for v in ours if v is not None and live.tags.get(v, {}).get("gates_passed") == "true"),
+        key=lambda v: -float(libs[ours[v]].get("cv_score", 0.0)),
+    )
+    if passing:
+        best = passing[0]
+        listed = ", ".join(f"{v} ({ours[v]})" for v in passing)
+        lines.append(
+            f"next: no version is champion; {'versions' if len(passing) > 1 else 'version'} {listed} "
+            f"{'pass' if len(passing) > 1 else 'passes'} the gates: 'contactguard promote {best}' "
+            "(best CV first), then 'contactguard demo'; 'make ui' to compare them"
+        )
+    else:
+        lines.append(
+            "next: no version is champion and none of these passes the gates; 'make ui' to see why, "
+            "'contactguard promote VERSION --force' to use one anyway, then 'contactguard demo'"
+        )
+    return lines

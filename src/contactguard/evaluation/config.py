@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import Field
 
 from contactguard.section import Section
@@ -61,3 +63,11 @@ class EvaluateConfig(Section):
     sample_threshold: float = Field(default=0.5, gt=0, lt=1)
     # points kept per ROC curve in reports/plots (DVC renders them)
     roc_points: int = Field(default=200, ge=10)
+    # who may move the registry's aliases (every model is registered whatever this says):
+    # auto: a workspace run (dvc repro, make run, contactguard stage evaluate) makes a
+    #   winner that passes the gates champion, else candidate; a DVC experiment
+    #   (dvc exp run, DVC_EXP_NAME set) moves no alias, its versions only tagged
+    #   with the experiment's name
+    # always: as a workspace run, in an experiment too (dvc exp run -S evaluate.promote=always)
+    # never: no alias moves; promote by hand (contactguard promote VERSION)
+    promote: Literal["auto", "always", "never"] = "auto"

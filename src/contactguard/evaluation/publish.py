@@ -1,23 +1,27 @@
 """Register every evaluated model and decide the aliases.
 
 Every trained model becomes a version of one registered model, tagged with
-its cross-validated score, its out-of-fold and its unseen figures. The
-winner (best CV score among the libraries that pass the gates out of fold,
+what a person filters on (library, experiment, git commit, gates passed, role,
+layout), its figures with their intervals in its description. The winner
+(best CV score among the libraries that pass the gates out of fold,
 ``evaluation.selection``) gets ``champion`` when it passes the gates on the
 unseen sessions, else ``candidate``; a failing winner never displaces the
-champion.
+champion. ``evaluate.promote`` says when the aliases may move at all: a DVC
+experiment (``auto``, the default) registers and tags its versions but moves
+none.
 """
 
 from __future__ import annotations
 
 import datetime as dt
+import os
 import re
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
 
-from contactguard.evaluation.intervals import HEADLINE, with_interval
+from contactguard.evaluation.intervals import interval
 from contactguard.evaluation.report import Decision, LibraryResult
 from contactguard.tracking import registry
 from contactguard.tracking.runs import flatten, git_commit, stage_run
@@ -28,20 +32,21 @@ if TYPE_CHECKING:
     from contactguard.tracking.config import MlflowConfig
     from contactguard.artifact import ModelArtifact
 
-# the unseen and out-of-fold figures every version carries as tags (overall;
-# events against ground truth where recorded); HEADLINE ones hold "value [lo, hi]"
-TAGGED = (
-    "balanced_accuracy",
-    "accuracy",
-    "f1",
-    "roc_auc",
-    "pr_auc",
-    "brier",
-    "latency_median_ms",
-    "latency_p95_ms",
-    "missed_share",
-    "false_alarms_per_min",
+# the figures a version's description lists, with their 95 % intervals (overall,
+# events against ground truth where recorded)
+DESCRIBED = (
+    ("balanced_accuracy", "balanced accuracy", ".3f"),
+    ("missed_share", "missed share", ".3f"),
+    ("false_alarms_per_min", "false alarms / min", ".2f"),
+    ("latency_median_ms", "latency median, ms", ".0f"),
+    ("latency_p95_ms", "latency p95, ms", ".0f"),
 )
+WORKSPACE = "workspace"  # the experiment tag of a version a plain dvc repro trained
+
+
+def experiment_name() -> str | None:
+    """The DVC experiment running this stage (``dvc exp run`` sets DVC_EXP_NAME), None outside one."""
+    return os.environ.get("DVC_EXP_NAME") or None
 
 
 def metric_key(key: str) -> str:
@@ -60,36 +65,55 @@ def numeric_metrics(metrics: dict[str, Any]) -> dict[str, float]:
     return {metric_key(k): float(v) for k, v in flat.items() if isinstance(v, (int, float)) and np.isfinite(v)}
 
 
-def _tag(block: dict[str, Any], key: str) -> Any:
-    """A headline figure as ``"value [lo, hi]"`` (one tag, its 95 % interval beside it)."""
-    return with_interval(block, key, ".4g") if key in HEADLINE else block[key]
+def _figure(block: dict[str, Any], key: str, fmt: str) -> tuple[str, str]:
+    v = block.get(key)
+    if not isinstance(v, (int, float)) or not np.isfinite(v):
+        return "-", ""
+    ci = interval(block, key)
+    return format(v, fmt), (f"[{format(ci[0], fmt)}, {format(ci[1], fmt)}]" if ci is not None else "")
 
 
-def version_tags(r: LibraryResult, commit: str | None) -> dict[str, Any]:
-    overall = r.evaluation.metrics["overall"]
-    tags: dict[str, Any] = {
-        "cv_score": r.cv.mean,
-        "cv_select_by": r.cv.select_by,
+def version_tags(r: LibraryResult, commit: str | None, experiment: str | None, evaluate_run: str) -> dict[str, Any]:
+    """The handful of tags a person filters on (:data:`registry.VERSION_TAGS`; the
+    registry adds library, layout, onnx_sha256 and data_hash)."""
+    return {
+        "experiment": experiment or WORKSPACE,
         "git_commit": commit or "unknown",
-        "fit_time_s": r.metadata.get("fit_time_s", "unknown"),
-        "thresholds": r.evaluation.thresholds.to_dict(),
         "gates_passed": "true" if not r.failures else "false",
-        "gate_failures": "; ".join(r.failures) or "none",
-        "cv_gates_passed": "true" if not r.cv_failures else "false",
-        "cv_gate_failures": "; ".join(r.cv_failures) or "none",
-        "evaluated_at": dt.datetime.now(dt.UTC).isoformat(timespec="seconds"),
+        registry.ROLE: "evaluated",  # decide() names the winner's role
+        "evaluate_run": evaluate_run,
     }
-    for key in TAGGED:
-        if key in overall:
-            tags[f"unseen.{key}"] = _tag(overall, key)
+
+
+def version_description(
+    r: LibraryResult, model: ModelArtifact, commit: str | None, experiment: str | None, evaluate_run: str
+) -> str:
+    """The version's description (markdown): where it comes from, its figures on
+    the unseen sessions with their 95 % intervals, thresholds, gates."""
+    overall = r.evaluation.metrics["overall"]
     oof = (r.metadata.get("cv") or {}).get("out_of_fold") or {}
-    for key in TAGGED:
-        if key in oof:
-            tags[f"out_of_fold.{key}"] = _tag(oof, key)
-    for kind, block in r.evaluation.metrics["by_kind"].items():
-        if "balanced_accuracy" in block:
-            tags[metric_key(f"unseen.{kind}.balanced_accuracy")] = _tag(block, "balanced_accuracy")
-    return tags
+    vs = "ground truth" if overall.get("events_vs_ground_truth") else "the vision labels"
+    th = r.evaluation.thresholds.to_dict()
+    lines = [
+        f"**{r.library}**, trained at commit `{(commit or 'unknown')[:12]}` in experiment `{experiment or WORKSPACE}` "
+        f"on offline data `{model.metadata.get('data_hash', 'unknown')}` ({registry.layout(model)}); "
+        f"evaluated by run `{evaluate_run}` at {dt.datetime.now(dt.UTC).isoformat(timespec='seconds')}.",
+        "",
+        f"| figure (events against {vs}) | unseen | 95 % | out of fold |",
+        "| --- | --- | --- | --- |",
+    ]
+    for key, label, fmt in DESCRIBED:
+        v, ci = _figure(overall, key, fmt)
+        o, _ = _figure(oof, key, fmt)
+        lines.append(f"| {label} | {v} | {ci} | {o} |")
+    lines += [
+        "",
+        f"CV ({r.cv.select_by}) {r.cv.mean:.4f}; fit {r.metadata.get('fit_time_s', float('nan')):.1f} s; "
+        f"hysteresis on {th.get('on')} off {th.get('off')} hold {th.get('min_hold_s')} s.",
+        "Gates on the unseen sessions: " + ("passed." if not r.failures else f"failed: {'; '.join(r.failures)}."),
+        "Gates out of fold: " + ("passed." if not r.cv_failures else f"failed: {'; '.join(r.cv_failures)}."),
+    ]
+    return "\n".join(lines)
 
 
 def register_results(
@@ -99,24 +123,57 @@ def register_results(
     models: dict[str, ModelArtifact],
     unseen: pd.DataFrame,
 ) -> None:
-    """One nested run per library (its unseen metrics, its logged model) and one
-    registry version; sets ``result.version``. Call inside the stage's run."""
+    """One nested run per library (its unseen metrics) and one registry version,
+    linked to the train run that logged the model where that run is in this store;
+    sets ``result.version``. Call inside the stage's run."""
     import mlflow
 
     commit = git_commit()
+    experiment = experiment_name()
+    experiment_ids = [mlflow.active_run().info.experiment_id] if mlflow.active_run() else []
     for r in results:
         model = models[r.library]
         example = unseen[model.feature_columns].head(5).to_numpy(dtype=np.float32)
-        with stage_run(mlflow_cfg, "evaluate", run_name=f"evaluate-{r.library}", nested=True, tags={"library": r.library}):
+        with stage_run(mlflow_cfg, "evaluate", run_name=f"evaluate-{r.library}", nested=True, tags={"library": r.library}) as run:
+            run_id = run.info.run_id
             mlflow.log_metrics(numeric_metrics(r.evaluation.metrics) | {"cv_score": r.cv.mean})
-            reg = registry.register_trained(client, mlflow_cfg.registered_model, model, example, version_tags(r, commit))
+            mlflow.set_tags({"gates_passed": str(not r.failures).lower(), "gate_failures": "; ".join(r.failures) or "none"})
+            reg = registry.register_trained(
+                client, mlflow_cfg.registered_model, model, example,
+                version_tags(r, commit, experiment, run_id),
+                description=version_description(r, model, commit, experiment, run_id),
+                experiment_ids=experiment_ids,
+            )
+            mlflow.set_tag("registered_version", reg.version)
         r.version, r.reused = reg.version, reg.reused
 
 
-def decide(client: MlflowClient, name: str, results: list[LibraryResult], winner: str) -> Decision:
-    """Give the winner its alias and record why (see :mod:`contactguard.tracking.registry`)."""
+def moves_aliases(policy: str, experiment: str | None) -> bool:
+    """Whether this evaluation may move champion/candidate (``evaluate.promote``)."""
+    return policy == "always" or (policy == "auto" and experiment is None)
+
+
+def decide(
+    client: MlflowClient,
+    name: str,
+    results: list[LibraryResult],
+    winner: str,
+    policy: str = "auto",
+    experiment: str | None = None,
+    run_id: str | None = None,
+) -> Decision:
+    """Give the winner its alias and record why (see :mod:`contactguard.tracking.registry`);
+    ``policy`` is ``evaluate.promote``, ``experiment`` the DVC experiment (None in the workspace)."""
     w = next(r for r in results if r.library == winner)
     assert w.version is not None, "register_results first"
+    by = "evaluate stage"
+    if not moves_aliases(policy, experiment):
+        champion = registry.alias_version(client, name, registry.CHAMPION)
+        library = (registry.get_version(client, name, champion).tags or {}).get("library") if champion else None
+        if champion != w.version:
+            client.set_model_version_tag(name, w.version, registry.ROLE, "winner")
+        held = f"experiment {experiment} with evaluate.promote={policy}" if experiment else f"evaluate.promote={policy}"
+        return Decision(name, winner, w.version, "none", list(w.failures), champion, library, champion, False, held=held)
     if not w.failures:
         promo = registry.promote(
             client,
@@ -128,18 +185,25 @@ def decide(client: MlflowClient, name: str, results: list[LibraryResult], winner
                 + (" of the libraries that pass the gates out of fold" if not w.cv_failures else "")
                 + " and passed every gate"
             ),
-            by="evaluate stage",
+            by=by,
+            run_id=run_id,
+            experiment=experiment or WORKSPACE,
         )
+        if not promo.changed:  # reused version: its role tag was just reset by the registration
+            client.set_model_version_tag(name, w.version, registry.ROLE, registry.CHAMPION)
         cleared = {}
         held = registry.clear_alias(client, name, registry.CANDIDATE)
         if held is not None:
             cleared[registry.CANDIDATE] = held
         return Decision(name, winner, w.version, registry.CHAMPION, [], w.version, winner, promo.previous, promo.changed, cleared)
     registry.promote(
-        client, name, w.version, registry.CANDIDATE, reason="best CV score, failed a gate", by="evaluate stage"
+        client, name, w.version, registry.CANDIDATE, reason="best CV score, failed a gate", by=by, run_id=run_id,
+        experiment=experiment or WORKSPACE,
     )
+    client.set_model_version_tag(name, w.version, registry.ROLE, registry.CANDIDATE)
     champion = registry.alias_version(client, name, registry.CHAMPION)
     library = None
     if champion is not None:
         library = (registry.get_version(client, name, champion).tags or {}).get("library")
+        client.set_model_version_tag(name, champion, registry.ROLE, registry.CHAMPION)
     return Decision(name, winner, w.version, registry.CANDIDATE, list(w.failures), champion, library, champion, False)

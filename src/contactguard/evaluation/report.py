@@ -41,17 +41,27 @@ class Decision:
     registered_model: str
     winner: str
     winner_version: str | None
-    alias: str  # "champion" or "candidate"
+    alias: str  # "champion", "candidate", or "none" (evaluate.promote kept the aliases where they were)
     failures: list[str]
     champion_version: str | None  # after the decision
     champion_library: str | None
     previous_champion: str | None
     changed: bool
     cleared: dict[str, str] = field(default_factory=dict)  # alias -> version it no longer points at
+    held: str | None = None  # why no alias moved (alias "none"): the experiment and evaluate.promote
 
     @property
     def message(self) -> str:
         head = f"winner {self.winner} (version {self.winner_version})"
+        if self.alias == "none":
+            kept = (
+                f"champion stays version {self.champion_version} ({self.champion_library})"
+                if self.champion_version
+                else "there is no champion"
+            )
+            verdict = f"fails: {'; '.join(self.failures)}" if self.failures else "passes every gate"
+            fix = f"; make it champion with 'contactguard promote {self.winner_version}'" if not self.failures else ""
+            return f"{head} {verdict}; {self.held}, so no alias moved; {kept}{fix}"
         if self.alias == "champion":
             if not self.changed:
                 return f"{head} passes every gate and already is champion"
@@ -245,6 +255,8 @@ def model_card(
     ev = result.evaluation
     overall = ev.metrics["overall"]
     status = decision.alias if result.library == decision.winner else "not selected"
+    if status == "none":
+        status = "winner, not promoted"
     now = dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
     channels = list(meta.get("channel_names") or (dataset or {}).get("channel_names") or [])
     features = list(meta.get("feature_columns", []))

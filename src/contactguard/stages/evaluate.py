@@ -13,7 +13,7 @@ from contactguard.config import load_params
 from contactguard.errors import DatasetError
 from contactguard.evaluation import plots
 from contactguard.evaluation.evaluate import check_unseen, evaluate_model, label_quality
-from contactguard.evaluation.publish import decide, numeric_metrics, register_results
+from contactguard.evaluation.publish import decide, experiment_name, numeric_metrics, register_results
 from contactguard.evaluation.report import LibraryResult, metrics_document, model_card, promotion_document
 from contactguard.evaluation.selection import choose_winner, cv_gate_failures, gate_failures, read_cv_score
 from contactguard.io import atomic_path, read_json, write_json_atomically, write_text_atomically
@@ -36,6 +36,9 @@ def main() -> None:
     dataset = read_json(paths.DATASET_JSON, DatasetError, "rerun 'dvc repro align'") if paths.DATASET_JSON.exists() else None
 
     models = {lib: artifact.load(paths.model_dir(lib), n_threads=params.model.n_threads) for lib in params.model.libraries}
+    if dataset is not None:  # the unseen table's columns were built by this spec: a model trained on another is refused
+        for model in models.values():
+            artifact.check_dataset(model, dataset, str(paths.DATASET_JSON))
     results = []
     for lib, model in models.items():
         ev = evaluate_model(unseen, lib, model.probabilities, model.required_thresholds(), cfg)
@@ -75,10 +78,10 @@ def main() -> None:
     import mlflow
 
     name = params.mlflow.registered_model
-    with stage_run(params.mlflow, "evaluate", params={"evaluate": cfg.model_dump()}):
+    with stage_run(params.mlflow, "evaluate", params={"evaluate": cfg.model_dump()}) as run:
         client = registry.connect(mlflow.get_tracking_uri())
         register_results(params.mlflow, client, results, models, unseen)
-        decision = decide(client, name, results, winner)
+        decision = decide(client, name, results, winner, cfg.promote, experiment_name(), run.info.run_id)
         doc = metrics_document(results, decision, labels)
         write_json_atomically(doc, paths.METRICS)
         write_json_atomically(promotion_document(decision, results, cfg), paths.PROMOTION)

@@ -1,18 +1,23 @@
 """The MLflow model registry: one registered model, one version per trained
 model, aliases ``champion`` and ``candidate``, and a promotion history.
 
-Layout (docs/architecture.md): each version is the ONNX model logged with
-``mlflow.onnx.log_model(name=..., signature=..., input_example=...,
-metadata=<metadata.json>)``, tagged ``library, cv_score, data_hash,
-git_commit, onnx_sha256`` and the unseen metrics (``unseen.*``).
+Layout (docs/evaluation.md, "The registry"): each version is the ONNX model
+logged with ``mlflow.onnx.log_model(name=..., signature=..., input_example=...,
+metadata=<metadata.json>)``, in the train stage's run of its library when that
+run is in this store (so the training run lists the version under
+"Registered models"), else in the evaluate stage's child run. A version
+carries only the tags a person filters on (:data:`VERSION_TAGS`); its figures
+with their intervals, thresholds and data hash are its description
+(markdown), and every figure is a metric of the evaluate run named by its
+``evaluate_run`` tag.
 
 History is kept twice, so that neither a tag overwrite nor a hand edit in
 the MLflow UI loses it:
 
-* on the version that becomes champion: ``previous_champion`` (the version
-  that held the alias before, or ``none``), ``promoted_at``, ``promoted_by``,
-  ``promotion_reason``; on the one it replaces: ``demoted_at``,
-  ``succeeded_by``;
+* in the description of the version that becomes champion and of the one it
+  replaces, one line per change under "History" (when, by whom, from which
+  run and experiment, why, which version held the alias before), and the
+  ``role`` tag (``champion``, ``former-champion``, ...);
 * on the registered model: ``champion_history``, a JSON list of every
   promotion made through contactguard, oldest first.
 
@@ -43,6 +48,34 @@ CANDIDATE = "candidate"
 HISTORY_TAG = "champion_history"
 HISTORY_KEEP = 500  # entries; a registry tag holds 100,000 characters
 ALIAS_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_-]*$")
+HISTORY_HEADING = "**History**"
+# the tags of a version: what a person filters on in the MLflow UI
+# (``tags.experiment = 'paper'``, ``tags.gates_passed = 'true'``), and the two the
+# loader and the de-duplication need (``onnx_sha256``, ``data_hash``)
+VERSION_TAGS = (
+    "library",  # sklearn_gbm, sklearn_hist, xgboost, lightgbm
+    "experiment",  # the DVC experiment that trained it (DVC_EXP_NAME), "workspace" for a plain dvc repro
+    "git_commit",  # the commit it was trained at
+    "gates_passed",  # true / false, on the unseen sessions
+    "role",  # champion, candidate, former-champion, winner (of an experiment), evaluated
+    "layout",  # channels and features it takes, e.g. "9 channels, 21 features"
+    "evaluate_run",  # the run whose metrics hold its figures
+    "onnx_sha256",  # checked by contactguard.artifact.load
+    "data_hash",  # of the offline data it was trained on
+)
+ROLE = "role"
+REGISTERED_MODEL_DESCRIPTION = (
+    "Collision detector for a continuum manipulator, from its FBG strain channels (ONNX, "
+    "one float32 input [N, F], output `probabilities` [N, 2]).\n\n"
+    "Every trained model is a version, trained by the run named under *Source run*. "
+    "Aliases: **champion**, the version the runner loads (`models:/<name>@champion`), set by the "
+    "evaluate stage when the winner passes the gates on the unseen sessions, or by hand with "
+    "`contactguard promote VERSION`; **candidate**, the winner of a workspace evaluation that failed a "
+    "gate. A DVC experiment (`dvc exp run`) registers its versions, tagged `experiment`, and moves no "
+    "alias unless run with `-S evaluate.promote=always`. Version tags: library, experiment, git_commit, "
+    "gates_passed, role, layout; figures with their 95 % intervals are in each version's description. "
+    "The promotion history is the tag `champion_history` (and `contactguard models --history`)."
+)
 
 
 def connect(tracking_uri: str) -> MlflowClient:
@@ -74,6 +107,9 @@ def ensure_registered_model(client: MlflowClient, name: str, description: str | 
         if not _is_missing(err):
             raise RegistryError(f"registry at {_where(client)}: {err.message.splitlines()[0]}") from None
         client.create_registered_model(name, description=description)
+        return
+    if description is not None and (client.get_registered_model(name).description or "") != description:
+        client.update_registered_model(name, description=description)
 
 
 def get_registered_model(client: MlflowClient, name: str) -> Any:
@@ -152,34 +188,27 @@ def model_signature(example: Any, probabilities: Any) -> Any:
 class Registered:
     version: str
     reused: bool  # True: this exact model was registered before, only its tags were refreshed
+    run_id: str | None = None  # the run the version links to (the train run where it was logged there)
 
 
-def register_trained(
-    client: MlflowClient,
-    name: str,
-    model: ModelArtifact,
-    input_example: Any,
-    tags: Mapping[str, Any],
-) -> Registered:
-    """Log ``model`` as an MLflow ONNX model in the active run and register it as
-    a version of ``name`` with ``tags``; an identical model (same ONNX sha256 and
-    data hash) already registered is reused, its tags refreshed."""
+def layout(model: ModelArtifact) -> str:
+    """The ``layout`` tag: what the model takes, e.g. ``9 channels, 21 features``."""
+    return f"{len(model.channel_names)} channels, {len(model.feature_columns)} features"
+
+
+def log_onnx(model: ModelArtifact, input_example: Any) -> Any:
+    """Log ``model`` as an MLflow ONNX model in the active run (its metadata.json as
+    the MLmodel metadata, tagged ``onnx_sha256``, ``data_hash`` and ``library`` so that
+    :func:`find_logged_onnx` finds it again); return the ``ModelInfo``."""
     import mlflow
     import numpy as np
     import onnx
 
     from contactguard.io import sha256_bytes
 
-    sha = model.metadata.get("onnx_sha256") or sha256_bytes(model.onnx_bytes)
-    data_hash = str(model.metadata.get("data_hash", ""))
-    all_tags = {"library": model.library, "onnx_sha256": sha, "data_hash": data_hash} | dict(tags)
-    ensure_registered_model(client, name, description="Collision detector for a continuum manipulator from FBG strain (ONNX).")
-    existing = find_version(client, name, sha, data_hash)
-    if existing is not None:
-        set_version_tags(client, name, existing.version, all_tags)
-        return Registered(str(existing.version), reused=True)
     example = np.asarray(input_example, dtype=np.float32)
-    info = mlflow.onnx.log_model(
+    sha = model.metadata.get("onnx_sha256") or sha256_bytes(model.onnx_bytes)
+    return mlflow.onnx.log_model(
         onnx.load_from_string(model.onnx_bytes),
         name=f"collision-{model.library}",
         signature=model_signature(example, model.predict.matrix(example)),
@@ -188,11 +217,100 @@ def register_trained(
         pip_requirements=mlflow.onnx.get_default_pip_requirements(),
         onnx_execution_providers=["CPUExecutionProvider"],
         save_as_external_data=False,
+        tags={"onnx_sha256": sha, "data_hash": str(model.metadata.get("data_hash", "")), "library": model.library},
     )
+
+
+def find_logged_onnx(client: MlflowClient, experiment_ids: list[str], onnx_sha256: str, data_hash: str) -> Any:
+    """The newest ONNX model logged by a run (the train stage's) with these bytes and data, or None."""
+    from mlflow.exceptions import MlflowException
+
+    if not experiment_ids:
+        return None
+    try:
+        found = client.search_logged_models(
+            experiment_ids, filter_string=f"tags.onnx_sha256 = '{onnx_sha256}'", max_results=50
+        )
+    except MlflowException:  # a server without logged-model search: register from the evaluate run
+        return None
+    hits = [m for m in found if (m.tags or {}).get("data_hash", "") == data_hash and m.source_run_id]
+    return max(hits, key=lambda m: m.creation_timestamp) if hits else None
+
+
+def _split_history(description: str | None) -> tuple[str, str]:
+    text = description or ""
+    at = text.find(HISTORY_HEADING)
+    return (text, "") if at < 0 else (text[:at].rstrip(), text[at:])
+
+
+def _with_history_line(description: str | None, line: str) -> str:
+    body, hist = _split_history(description)
+    hist = hist or HISTORY_HEADING
+    return f"{body}\n\n{hist}\n- {line}" if body else f"{hist}\n- {line}"
+
+
+def describe_version(client: MlflowClient, name: str, version: str, body: str) -> None:
+    """Set the version's description to ``body``, keeping its "History" lines."""
+    _, hist = _split_history(client.get_model_version(name, version).description)
+    client.update_model_version(name, version, description=f"{body}\n\n{hist}" if hist else body)
+
+
+def add_history_line(client: MlflowClient, name: str, version: str, line: str) -> None:
+    current = client.get_model_version(name, version).description
+    client.update_model_version(name, version, description=_with_history_line(current, line))
+
+
+def register_trained(
+    client: MlflowClient,
+    name: str,
+    model: ModelArtifact,
+    input_example: Any,
+    tags: Mapping[str, Any],
+    description: str = "",
+    experiment_ids: list[str] | None = None,
+) -> Registered:
+    """Register ``model`` as a version of ``name`` with ``tags`` (library,
+    onnx_sha256, data_hash and layout are added) and ``description``.
+
+    * An identical model (same ONNX sha256 and data hash) already registered is
+      reused: its tags and description refreshed, ``experiment`` and
+      ``git_commit`` left saying where it was first trained, ``role`` as it was.
+    * Else, where a run of ``experiment_ids`` logged this model (the train
+      stage does, :func:`log_onnx`), the version is created from that logged
+      model with that run as its source run.
+    * Else the model is logged in the active run and registered from there.
+    """
+    import mlflow
+
+    from contactguard.io import sha256_bytes
+
+    sha = model.metadata.get("onnx_sha256") or sha256_bytes(model.onnx_bytes)
+    data_hash = str(model.metadata.get("data_hash", ""))
+    all_tags = {"library": model.library, "onnx_sha256": sha, "data_hash": data_hash, "layout": layout(model)} | dict(tags)
+    ensure_registered_model(client, name, description=REGISTERED_MODEL_DESCRIPTION)
+    existing = find_version(client, name, sha, data_hash)
+    if existing is not None:
+        # where it was first trained, and the role the aliases gave it, stay
+        kept = {k: v for k, v in all_tags.items() if not (k in ("experiment", "git_commit", ROLE) and k in (existing.tags or {}))}
+        set_version_tags(client, name, existing.version, kept)
+        if description:
+            describe_version(client, name, str(existing.version), description)
+        return Registered(str(existing.version), reused=True, run_id=existing.run_id)
+    str_tags = {k: _tag_value(v) for k, v in all_tags.items()}
+    logged = find_logged_onnx(client, experiment_ids or [], sha, data_hash)
+    if logged is not None:
+        mv = client.create_model_version(
+            name, source=f"models:/{logged.model_id}", run_id=logged.source_run_id, tags=str_tags,
+            description=description or None, model_id=logged.model_id,
+        )
+        return Registered(str(mv.version), reused=False, run_id=logged.source_run_id)
+    info = log_onnx(model, input_example)
     # the fluent call links the version to its logged model (MLflow 3); it uses the
     # active registry, which the stage set to the client's with tracking.runs.configure
-    mv = mlflow.register_model(info.model_uri, name, tags={k: _tag_value(v) for k, v in all_tags.items()})
-    return Registered(str(mv.version), reused=False)
+    mv = mlflow.register_model(info.model_uri, name, tags=str_tags)
+    if description:
+        client.update_model_version(name, str(mv.version), description=description)
+    return Registered(str(mv.version), reused=False, run_id=mv.run_id)
 
 
 def history(client: MlflowClient, name: str) -> list[dict[str, Any]]:
@@ -225,8 +343,12 @@ def promote(
     *,
     reason: str,
     by: str,
+    run_id: str | None = None,
+    experiment: str | None = None,
 ) -> Promotion:
-    """Point ``alias`` at ``version`` and record it (see the module docstring)."""
+    """Point ``alias`` at ``version`` and record it (see the module docstring):
+    ``by`` who (the evaluate stage, or ``manual (<user>)``), ``run_id`` and
+    ``experiment`` the run and DVC experiment that did it, where one did."""
     if not ALIAS_RE.match(alias) or alias.lower() == "latest" or re.match(r"^v\d+$", alias):
         raise RegistryError(f"alias {alias!r} is not usable (letters, digits, '_' and '-'; not 'latest' or v<N>)")
     mv = get_version(client, name, version)
@@ -235,25 +357,22 @@ def promote(
     if previous == version:
         return Promotion(alias, version, previous, changed=False)
     client.set_registered_model_alias(name, alias, version)
+    if alias in (CHAMPION, CANDIDATE):
+        client.set_model_version_tag(name, version, ROLE, alias)
     if alias != CHAMPION:
         return Promotion(alias, version, previous, changed=True)
     now = _now()
-    set_version_tags(
-        client,
-        name,
-        version,
-        {
-            "previous_champion": previous or "none",
-            "promoted_at": now,
-            "promoted_by": by,
-            "promotion_reason": reason,
-        },
+    where = "".join(
+        [f" in run {run_id}" if run_id else "", f" of experiment {experiment}" if experiment else ""]
     )
+    was = f"version {previous}" if previous else "none"
+    add_history_line(client, name, version, f"{now}: champion (was {was}), by {by}{where}: {reason}")
     if previous is not None:
         from mlflow.exceptions import MlflowException
 
         try:
-            set_version_tags(client, name, previous, {"demoted_at": now, "succeeded_by": version})
+            client.set_model_version_tag(name, previous, ROLE, "former-champion")
+            add_history_line(client, name, previous, f"{now}: no longer champion, succeeded by version {version} (by {by}{where})")
         except MlflowException:  # the old version may have been deleted in the UI; the history still names it
             pass
     entries = history(client, name)
@@ -265,6 +384,8 @@ def promote(
             "at": now,
             "by": by,
             "reason": reason,
+            "run_id": run_id,
+            "experiment": experiment,
         }
     )
     client.set_registered_model_tag(name, HISTORY_TAG, json.dumps(entries[-HISTORY_KEEP:]))
@@ -276,4 +397,56 @@ def clear_alias(client: MlflowClient, name: str, alias: str) -> str | None:
     held = alias_version(client, name, alias)
     if held is not None:
         client.delete_registered_model_alias(name, alias)
+        if (client.get_model_version(name, held).tags or {}).get(ROLE) == alias:
+            client.set_model_version_tag(name, held, ROLE, "evaluated")
     return held
+
+
+# the evaluate run's metrics a listing shows, and the tags versions registered
+# before the tags were cut carried them in
+FIGURES = {
+    "cv_score": ("cv_score", "cv_score"),
+    "balanced_accuracy": ("overall.balanced_accuracy", "unseen.balanced_accuracy"),
+    "latency_p95_ms": ("overall.latency_p95_ms", "unseen.latency_p95_ms"),
+    "false_alarms_per_min": ("overall.false_alarms_per_min", "unseen.false_alarms_per_min"),
+    "missed_share": ("overall.missed_share", "unseen.missed_share"),
+}
+
+
+def version_figures(client: MlflowClient, mv: ModelVersion) -> dict[str, float]:
+    """A version's headline figures: the metrics of the evaluate run its
+    ``evaluate_run`` tag names (older versions: their ``unseen.*`` tags)."""
+    from mlflow.exceptions import MlflowException
+
+    tags = dict(mv.tags or {})
+    metrics: dict[str, float] = {}
+    if tags.get("evaluate_run"):
+        try:
+            metrics = dict(client.get_run(tags["evaluate_run"]).data.metrics)
+        except MlflowException:  # the run was deleted: the description still holds the figures
+            metrics = {}
+    out: dict[str, float] = {}
+    for key, (metric, tag) in FIGURES.items():
+        if metric in metrics:
+            out[key] = float(metrics[metric])
+            continue
+        try:  # a headline tag read "value [lo, hi]"
+            out[key] = float(str(tags[tag]).split()[0])
+        except (KeyError, ValueError, IndexError):
+            pass
+    return out
+
+
+def gate_failures(client: MlflowClient, mv: ModelVersion) -> str:
+    """Why a version failed the gates, from its evaluate run (older versions: their tag)."""
+    from mlflow.exceptions import MlflowException
+
+    tags = dict(mv.tags or {})
+    if tags.get("gate_failures"):
+        return tags["gate_failures"]
+    if tags.get("evaluate_run"):
+        try:
+            return client.get_run(tags["evaluate_run"]).data.tags.get("gate_failures", "see its description")
+        except MlflowException:
+            pass
+    return "see its description"
