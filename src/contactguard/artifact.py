@@ -294,6 +294,31 @@ def check_dataset(model: ModelArtifact, spec: dict[str, Any], where: str) -> Non
         )
 
 
+def log_onnx_model(model: ModelArtifact, input_example: Any) -> Any:
+    """Log ``model`` as an MLflow ONNX model in the active run: its metadata as the
+    MLmodel metadata (what :func:`load` reads back from the registry), a signature,
+    and tags ``onnx_sha256``, ``data_hash``, ``library`` by which the evaluate stage
+    finds it to register it (:func:`contactguard.tracking.registry.register_trained`).
+    Return MLflow's ``ModelInfo``."""
+    import mlflow
+    import onnx
+    from mlflow.models import infer_signature
+
+    example = np.asarray(input_example, dtype=np.float32)
+    sha = model.metadata.get("onnx_sha256") or sha256_bytes(model.onnx_bytes)
+    return mlflow.onnx.log_model(
+        onnx.load_from_string(model.onnx_bytes),
+        name=f"collision-{model.library}",
+        signature=infer_signature(example, {PROBABILITIES: model.predict.matrix(example)}),
+        input_example=example,
+        metadata=dict(model.metadata),
+        pip_requirements=mlflow.onnx.get_default_pip_requirements(),
+        onnx_execution_providers=["CPUExecutionProvider"],
+        save_as_external_data=False,
+        tags={"onnx_sha256": sha, "data_hash": str(model.metadata.get("data_hash", "")), "library": model.library},
+    )
+
+
 def load(uri: str | Path, tracking_uri: str | None = None, n_threads: int = 1) -> ModelArtifact:
     """Load and verify the model at ``uri``: a model folder or a registry URI."""
     text = str(uri)

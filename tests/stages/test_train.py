@@ -113,7 +113,34 @@ def test_train_logs_the_native_model_and_metadata_to_mlflow(project: Path, offli
     assert run.data.tags["onnx_sha256"] == meta["onnx_sha256"]
     files = {a.path for a in client.list_artifacts(run.info.run_id, "model_dir")}
     assert files == {"model_dir/metadata.json", "model_dir/model.ubj", "model_dir/model.onnx"}
-    (logged,) = mlflow.search_logged_models(experiment_ids=[exp.experiment_id], output_format="list")
+    logged_models = {m.name: m for m in mlflow.search_logged_models(experiment_ids=[exp.experiment_id], output_format="list")}
+    assert set(logged_models) == {"model", "collision-xgboost"}  # native, and the ONNX one the registry takes
+    logged = logged_models["model"]
     pyfunc = mlflow.pyfunc.load_model(f"models:/{logged.model_id}")
     assert pyfunc.metadata.signature is not None
     np.testing.assert_allclose(np.asarray(pyfunc.predict(offline.X[:20])).ravel(), training.load_native(paths.model_dir("xgboost")).predict_proba(offline.X[:20]), atol=1e-6)
+
+
+def test_the_registered_version_links_to_the_training_run(project: Path, offline) -> None:
+    """The evaluate stage registers the ONNX model the train run logged: the
+    version's source run is the training run (the MLflow UI lists the version
+    under that run's "Registered models"), not the evaluate run."""
+    import mlflow
+
+    from contactguard import artifact
+    from contactguard.tracking import registry
+    from contactguard.tracking.runs import stage_run
+
+    p = _tuned("xgboost", offline)
+    training.train(p, "xgboost", offline, log_mlflow=True)
+    client = registry.connect(mlflow.get_tracking_uri())
+    exp = mlflow.get_experiment_by_name(p.mlflow.experiment)
+    (train_run,) = [r for r in client.search_runs([exp.experiment_id]) if r.info.run_name == "train-xgboost"]
+    model = artifact.load(paths.model_dir("xgboost"))
+    with stage_run(p.mlflow, "evaluate"):
+        reg = registry.register_trained(client, "cg-test", model, offline.X[:5], {}, experiment_ids=[exp.experiment_id])
+    mv = client.get_model_version("cg-test", reg.version)
+    assert mv.run_id == reg.run_id == train_run.info.run_id
+    assert [str(v.version) for v in client.search_model_versions(f"run_id = '{train_run.info.run_id}'")] == [reg.version]
+    # and it loads as the runner loads it, sha256-checked
+    assert artifact.load(f"models:/cg-test/{reg.version}").onnx_bytes == model.onnx_bytes

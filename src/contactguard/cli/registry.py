@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import datetime as dt
 import getpass
 from pathlib import Path
 from typing import Annotated, Any
@@ -68,7 +67,6 @@ def register(app: typer.Typer) -> None:
                 ("gates", False),
                 ("experiment", False),
                 ("aliases", False),
-                ("registered", False),
             ),
         )
         versions = registry.list_versions(client, name)
@@ -76,7 +74,6 @@ def register(app: typer.Typer) -> None:
             tags = dict(mv.tags or {})
             figures = registry.version_figures(client, mv)
             gates = {"true": "pass", "false": "fail"}.get(tags.get("gates_passed", ""), "-")
-            created = dt.datetime.fromtimestamp(mv.creation_timestamp / 1000, dt.UTC).strftime("%m-%d %H:%M")
             table.add_row(
                 str(mv.version),
                 tags.get("library", "-"),
@@ -88,7 +85,6 @@ def register(app: typer.Typer) -> None:
                 gates,
                 tags.get("experiment", "-"),
                 ", ".join(sorted(by_version.get(str(mv.version), []))),
-                created,
             )
         console = Console()
         console.print(table)

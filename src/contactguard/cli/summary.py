@@ -204,8 +204,8 @@ def register(app: typer.Typer) -> None:
             for lib, why in (promotion.get("failures_by_library") or {}).items():
                 if why and lib != promotion.get("winner"):
                     console.print(f"{lib} fails: {'; '.join(why)}", markup=False, highlight=False)
-        for line in registry_lines(metrics, live):
-            console.print(line, markup=False, highlight=False)
+        for line in registry_lines(metrics, live):  # one line each, however wide: the terminal wraps it
+            console.print(line, markup=False, highlight=False, soft_wrap=True)
 
 
 def registry_lines(metrics: dict[str, Any], live: Live | None) -> list[str]:
@@ -225,7 +225,7 @@ def registry_lines(metrics: dict[str, Any], live: Live | None) -> list[str]:
             x for x in (
                 tags.get("library"),
                 f"experiment {tags['experiment']}" if tags.get("experiment") else "",
-                f"commit {tags['git_commit'][:8]}" if tags.get("git_commit") else "",
+                f"commit {tags['git_commit'][:8]}" if tags.get("git_commit", "unknown") != "unknown" else "",
             ) if x
         )
         elsewhere = "" if champion in ours else "; not one of the versions above (promoted from another evaluation)"

@@ -176,14 +176,6 @@ def set_version_tags(client: MlflowClient, name: str, version: str, tags: Mappin
         client.set_model_version_tag(name, str(version), key, _tag_value(value))
 
 
-def model_signature(example: Any, probabilities: Any) -> Any:
-    from mlflow.models import infer_signature
-
-    from contactguard.artifact import PROBABILITIES
-
-    return infer_signature(example, {PROBABILITIES: probabilities})
-
-
 @dataclass(frozen=True)
 class Registered:
     version: str
@@ -194,31 +186,6 @@ class Registered:
 def layout(model: ModelArtifact) -> str:
     """The ``layout`` tag: what the model takes, e.g. ``9 channels, 21 features``."""
     return f"{len(model.channel_names)} channels, {len(model.feature_columns)} features"
-
-
-def log_onnx(model: ModelArtifact, input_example: Any) -> Any:
-    """Log ``model`` as an MLflow ONNX model in the active run (its metadata.json as
-    the MLmodel metadata, tagged ``onnx_sha256``, ``data_hash`` and ``library`` so that
-    :func:`find_logged_onnx` finds it again); return the ``ModelInfo``."""
-    import mlflow
-    import numpy as np
-    import onnx
-
-    from contactguard.io import sha256_bytes
-
-    example = np.asarray(input_example, dtype=np.float32)
-    sha = model.metadata.get("onnx_sha256") or sha256_bytes(model.onnx_bytes)
-    return mlflow.onnx.log_model(
-        onnx.load_from_string(model.onnx_bytes),
-        name=f"collision-{model.library}",
-        signature=model_signature(example, model.predict.matrix(example)),
-        input_example=example,
-        metadata=dict(model.metadata),
-        pip_requirements=mlflow.onnx.get_default_pip_requirements(),
-        onnx_execution_providers=["CPUExecutionProvider"],
-        save_as_external_data=False,
-        tags={"onnx_sha256": sha, "data_hash": str(model.metadata.get("data_hash", "")), "library": model.library},
-    )
 
 
 def find_logged_onnx(client: MlflowClient, experiment_ids: list[str], onnx_sha256: str, data_hash: str) -> Any:
@@ -276,7 +243,7 @@ def register_trained(
       reused: its tags and description refreshed, ``experiment`` and
       ``git_commit`` left saying where it was first trained, ``role`` as it was.
     * Else, where a run of ``experiment_ids`` logged this model (the train
-      stage does, :func:`log_onnx`), the version is created from that logged
+      stage does, :func:`contactguard.artifact.log_onnx_model`), the version is created from that logged
       model with that run as its source run.
     * Else the model is logged in the active run and registered from there.
     """
@@ -304,7 +271,9 @@ def register_trained(
             description=description or None, model_id=logged.model_id,
         )
         return Registered(str(mv.version), reused=False, run_id=logged.source_run_id)
-    info = log_onnx(model, input_example)
+    from contactguard.artifact import log_onnx_model
+
+    info = log_onnx_model(model, input_example)
     # the fluent call links the version to its logged model (MLflow 3); it uses the
     # active registry, which the stage set to the client's with tracking.runs.configure
     mv = mlflow.register_model(info.model_uri, name, tags=str_tags)

@@ -154,9 +154,8 @@ def train(params: StageParams, library: str, data: OfflineData, log_mlflow: bool
         # the ONNX model the evaluate stage registers, logged here so that the
         # version's source run is this training run (tracking.registry.register_trained)
         from contactguard import artifact
-        from contactguard.tracking.registry import log_onnx
 
-        log_onnx(artifact.load(target, n_threads=params.model.n_threads), data.X[:5])
+        artifact.log_onnx_model(artifact.load(target, n_threads=params.model.n_threads), data.X[:5])
         for name in (METADATA_FILE, metadata["native_file"], ONNX_FILE):
             mlflow.log_artifact(str(target / name), artifact_path="model_dir")
     return metadata
