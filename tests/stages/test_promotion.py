@@ -66,7 +66,8 @@ def test_an_experiment_registers_what_it_trained_and_leaves_champion_alone(
     said = capsys.readouterr().out
     assert "experiment wider-trees with evaluate.promote=auto, so no alias moved" in said
     assert f"champion stays version {champion}" in said and f"contactguard promote {new}" in said
-    assert "wider-trees" in client.get_model_version(NAME, new).description
+    history = client.get_model_version(NAME, new).description.split("**History**")[1]
+    assert "(the evaluate run; no training run of it in this store); experiment wider-trees" in history
     assert [e["version"] for e in registry.history(client, NAME)] == [champion]
 
     # when: the experiment is rerun asking for promotion (dvc exp run -S evaluate.promote=always)

@@ -141,6 +141,7 @@ def test_the_registered_version_links_to_the_training_run(project: Path, offline
         reg = registry.register_trained(client, "cg-test", model, offline.X[:5], {}, experiment_ids=[exp.experiment_id])
     mv = client.get_model_version("cg-test", reg.version)
     assert mv.run_id == reg.run_id == train_run.info.run_id
+    assert f"registered from run {train_run.info.run_id} (its training run)" in mv.description
     assert [str(v.version) for v in client.search_model_versions(f"run_id = '{train_run.info.run_id}'")] == [reg.version]
     # and it loads as the runner loads it, sha256-checked
     assert artifact.load(f"models:/cg-test/{reg.version}").onnx_bytes == model.onnx_bytes

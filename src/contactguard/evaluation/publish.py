@@ -95,9 +95,10 @@ def version_description(
     vs = "ground truth" if overall.get("events_vs_ground_truth") else "the vision labels"
     th = r.evaluation.thresholds.to_dict()
     lines = [
-        f"**{r.library}**, trained at commit `{(commit or 'unknown')[:12]}` in experiment `{experiment or WORKSPACE}` "
-        f"on offline data `{model.metadata.get('data_hash', 'unknown')}` ({registry.layout(model)}); "
-        f"evaluated by run `{evaluate_run}` at {dt.datetime.now(dt.UTC).isoformat(timespec='seconds')}.",
+        f"**{r.library}** ({registry.layout(model)}), trained on offline data `{model.metadata.get('data_hash', 'unknown')}`. "
+        f"Last evaluated by run `{evaluate_run}` in experiment `{experiment or WORKSPACE}` at commit "
+        f"`{(commit or 'unknown')[:12]}`, {dt.datetime.now(dt.UTC).isoformat(timespec='seconds')}; "
+        "where it was trained: tags `experiment`, `git_commit` and History below.",
         "",
         f"| figure (events against {vs}) | unseen | 95 % | out of fold |",
         "| --- | --- | --- | --- |",
@@ -168,9 +169,10 @@ def decide(
     assert w.version is not None, "register_results first"
     by = "evaluate stage"
     if not moves_aliases(policy, experiment):
-        champion = registry.alias_version(client, name, registry.CHAMPION)
+        held_aliases = registry.aliases(client, name)
+        champion = held_aliases.get(registry.CHAMPION)
         library = (registry.get_version(client, name, champion).tags or {}).get("library") if champion else None
-        if champion != w.version:
+        if w.version not in held_aliases.values():  # an alias's version keeps its role
             client.set_model_version_tag(name, w.version, registry.ROLE, "winner")
         held = f"experiment {experiment} with evaluate.promote={policy}" if experiment else f"evaluate.promote={policy}"
         return Decision(name, winner, w.version, "none", list(w.failures), champion, library, champion, False, held=held)

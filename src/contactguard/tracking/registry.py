@@ -236,7 +236,9 @@ def register_trained(
     description: str = "",
     experiment_ids: list[str] | None = None,
 ) -> Registered:
-    """Register ``model`` as a version of ``name`` with ``tags`` (library,
+    """Register ``model`` as a version of ``name`` (``MlflowClient.create_model_version``
+    with the logged model's ``models:/<model_id>`` as source, so MLflow 3 links the
+    version, its logged model and its run) with ``tags`` (library,
     onnx_sha256, data_hash and layout are added) and ``description``.
 
     * An identical model (same ONNX sha256 and data hash) already registered is
@@ -270,16 +272,30 @@ def register_trained(
             name, source=f"models:/{logged.model_id}", run_id=logged.source_run_id, tags=str_tags,
             description=description or None, model_id=logged.model_id,
         )
+        _registered_line(client, name, str(mv.version), logged.source_run_id, "its training run", str_tags)
         return Registered(str(mv.version), reused=False, run_id=logged.source_run_id)
     from contactguard.artifact import log_onnx_model
 
     info = log_onnx_model(model, input_example)
-    # the fluent call links the version to its logged model (MLflow 3); it uses the
-    # active registry, which the stage set to the client's with tracking.runs.configure
-    mv = mlflow.register_model(info.model_uri, name, tags=str_tags)
-    if description:
-        client.update_model_version(name, str(mv.version), description=description)
+    run = mlflow.active_run()
+    mv = client.create_model_version(
+        name, source=info.model_uri, run_id=run.info.run_id if run else None, tags=str_tags,
+        description=description or None, model_id=info.model_id,
+    )
+    _registered_line(client, name, str(mv.version), mv.run_id, "the evaluate run; no training run of it in this store", str_tags)
     return Registered(str(mv.version), reused=False, run_id=mv.run_id)
+
+
+def _registered_line(client: MlflowClient, name: str, version: str, run_id: str | None, what: str, tags: Mapping[str, str]) -> None:
+    origin = ", ".join(
+        x for x in (
+            f"experiment {tags['experiment']}" if tags.get("experiment") else "",
+            f"commit {tags['git_commit'][:12]}" if tags.get("git_commit") else "",
+        ) if x
+    )
+    add_history_line(
+        client, name, version, f"{_now()}: registered from run {run_id} ({what})" + (f"; {origin}" if origin else "")
+    )
 
 
 def history(client: MlflowClient, name: str) -> list[dict[str, Any]]:
