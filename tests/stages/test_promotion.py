@@ -144,6 +144,8 @@ def test_models_shows_each_versions_channel_layout(
     spec = json.loads((root / "data/processed/dataset.json").read_text())
     (root / "data/processed/dataset.json").write_text(json.dumps(spec | {"channel_names": twelve}))
     run_stage()
+    # a version registered before versions carried the tag: its layout comes from its MLmodel metadata
+    registry.connect(registry_uri).delete_model_version_tag(NAME, "1", "layout")
 
     # when
     out = CliRunner().invoke(app, ["models"])
@@ -153,8 +155,7 @@ def test_models_shows_each_versions_channel_layout(
     rows = {line.split()[0]: line for line in out.output.splitlines() if line.strip()[:1].isdigit()}
     assert "9ch/3f" in rows["1"] and "12ch/3f" in rows["2"]
     assert "they differ here" in out.output
-    tags = registry.connect(registry_uri).get_model_version(NAME, "2").tags
-    assert tags["layout"] == "12 channels, 3 features"
+    assert registry.connect(registry_uri).get_model_version(NAME, "2").tags["layout"] == "12 channels, 3 features"
 
 
 def test_evaluate_refuses_a_model_trained_on_another_layout_than_the_dataset(

@@ -30,9 +30,9 @@ def _f(figures: dict[str, float], key: str, fmt: str) -> str:
     return "-" if v is None else format(v, fmt)
 
 
-def _layout(tags: dict[str, str]) -> str:
-    """``9 channels, 21 features`` -> ``9ch/21f`` (narrow), ``?`` for a version registered without it."""
-    parts = tags.get("layout", "").replace(",", "").split()
+def _layout(layout: str | None) -> str:
+    """``9 channels, 21 features`` -> ``9ch/21f`` (narrow), ``?`` where unknown."""
+    parts = (layout or "").replace(",", "").split()
     if len(parts) == 4 and parts[1] == "channels" and parts[3] == "features":
         return f"{parts[0]}ch/{parts[2]}f"
     return "?"
@@ -70,14 +70,16 @@ def register(app: typer.Typer) -> None:
             ),
         )
         versions = registry.list_versions(client, name)
+        layouts = {}
         for mv in versions:
             tags = dict(mv.tags or {})
+            layouts[str(mv.version)] = registry.version_layout(name, mv, uri)
             figures = registry.version_figures(client, mv)
             gates = {"true": "pass", "false": "fail"}.get(tags.get("gates_passed", ""), "-")
             table.add_row(
                 str(mv.version),
                 tags.get("library", "-"),
-                _layout(tags),
+                _layout(layouts[str(mv.version)]),
                 _f(figures, "cv_score", ".4f"),
                 _f(figures, "balanced_accuracy", ".3f"),
                 _f(figures, "latency_p95_ms", ".0f"),
@@ -88,8 +90,7 @@ def register(app: typer.Typer) -> None:
             )
         console = Console()
         console.print(table)
-        layouts = {tags.get("layout") for tags in (dict(mv.tags or {}) for mv in versions) if tags.get("layout")}
-        if len(layouts) > 1:
+        if len({v for v in layouts.values() if v}) > 1:
             console.print(
                 "layout: channels/features each version takes; they differ here, so a version only fits "
                 "a sensor and dataset of its own layout",

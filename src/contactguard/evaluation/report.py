@@ -120,7 +120,7 @@ def metrics_document(
     doc["registry"] = {
         "champion_version": int(decision.champion_version) if decision.champion_version else math.nan,
         "winner_version": int(decision.winner_version) if decision.winner_version else math.nan,
-        "winner_is_champion": decision.alias == "champion",
+        "winner_is_champion": decision.winner_version is not None and decision.winner_version == decision.champion_version,
     }
     return _clean(doc)
 

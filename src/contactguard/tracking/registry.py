@@ -435,3 +435,40 @@ def gate_failures(client: MlflowClient, mv: ModelVersion) -> str:
         except MlflowException:
             pass
     return "see its description"
+
+
+def version_layout(name: str, mv: ModelVersion, tracking_uri: str | None = None) -> str | None:
+    """The version's ``layout`` tag, or (a version registered before the tag) the
+    same read from its MLmodel metadata; None when neither says."""
+    tag = (mv.tags or {}).get("layout")
+    if tag:
+        return tag
+    import os
+    import tempfile
+    from pathlib import Path
+
+    import mlflow
+    import yaml
+    from mlflow.exceptions import MlflowException
+
+    os.environ.setdefault("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR", "false")
+    try:
+        with tempfile.TemporaryDirectory(prefix="contactguard-mlmodel-") as tmp:
+            path = mlflow.artifacts.download_artifacts(
+                artifact_uri=f"models:/{name}/{mv.version}/MLmodel", dst_path=tmp, tracking_uri=tracking_uri
+            )
+            meta = (yaml.safe_load(Path(path).read_text()) or {}).get("metadata") or {}
+    except (MlflowException, OSError, yaml.YAMLError):
+        return None
+    counts = []
+    for key in ("channel_names", "feature_columns"):
+        value = meta.get(key)
+        if isinstance(value, str):  # logged as JSON text
+            try:
+                value = json.loads(value)
+            except json.JSONDecodeError:
+                return None
+        if not isinstance(value, list):
+            return None
+        counts.append(len(value))
+    return f"{counts[0]} channels, {counts[1]} features"
