@@ -64,6 +64,7 @@ VERSION_TAGS = (
     "data_hash",  # of the offline data it was trained on
 )
 ROLE = "role"
+ALIAS_ROLES = (CHAMPION, CANDIDATE, "former-champion")  # roles an alias gave, kept when a version is re-evaluated
 REGISTERED_MODEL_DESCRIPTION = (
     "Collision detector for a continuum manipulator, from its FBG strain channels (ONNX, "
     "one float32 input [N, F], output `probabilities` [N, 2]).\n\n"
@@ -243,7 +244,8 @@ def register_trained(
 
     * An identical model (same ONNX sha256 and data hash) already registered is
       reused: its tags and description refreshed, ``experiment`` and
-      ``git_commit`` left saying where it was first trained, ``role`` as it was.
+      ``git_commit`` left saying where it was first trained, a ``role`` the
+      aliases gave it (champion, candidate, former-champion) kept.
     * Else, where a run of ``experiment_ids`` logged this model (the train
       stage does, :func:`contactguard.artifact.log_onnx_model`), the version is created from that logged
       model with that run as its source run.
@@ -259,8 +261,10 @@ def register_trained(
     ensure_registered_model(client, name, description=REGISTERED_MODEL_DESCRIPTION)
     existing = find_version(client, name, sha, data_hash)
     if existing is not None:
-        # where it was first trained, and the role the aliases gave it, stay
-        kept = {k: v for k, v in all_tags.items() if not (k in ("experiment", "git_commit", ROLE) and k in (existing.tags or {}))}
+        # where it was first trained, and a role the aliases gave it, stay
+        old = dict(existing.tags or {})
+        stays = {"experiment", "git_commit"} | ({ROLE} if old.get(ROLE) in ALIAS_ROLES else set())
+        kept = {k: v for k, v in all_tags.items() if not (k in stays and k in old)}
         set_version_tags(client, name, existing.version, kept)
         if description:
             describe_version(client, name, str(existing.version), description)
