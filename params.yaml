@@ -188,6 +188,9 @@ vision:
   min_core_area_px: 4
   base_exclusion_px: 30
   contact_band_px: 2
+  px_per_mm: 3.0
+  cm_length_mm: 35.0
+  centreline_band_px: 5
   skip_undecodable: false
   figure_frames: 4
 align:

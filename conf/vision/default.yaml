@@ -20,5 +20,8 @@ obstacle_min_width_px: 22 # wider than the CM (18 px), narrower than any obstacl
 min_core_area_px: 4
 base_exclusion_px: 30     # the mount's own core lies within ~22 px of the base
 contact_band_px: 2
+px_per_mm: 3.0            # the camera's scale (calibrate on a ruler): contact location in mm
+cm_length_mm: 35.0        # the CM's length from the base: arc lengths are clipped to it
+centreline_band_px: 5     # the CM's centreline: one centroid per 5 px of the wavefront from the base
 skip_undecodable: false
 figure_frames: 4

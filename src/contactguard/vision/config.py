@@ -58,6 +58,12 @@ class VisionConfig(Section):
     base_exclusion_px: int = Field(default=0, ge=0)
     # Contact point: CM pixels within this distance of the obstacle part.
     contact_band_px: int = Field(default=2, ge=1)
+    # Contact location (vision.arclength): the camera's scale, the CM's length
+    # (arc lengths are clipped to it; null: not clipped) and the centreline's
+    # band of wavefront steps (px) per centroid.
+    px_per_mm: float = Field(default=3.0, gt=0)
+    cm_length_mm: float | None = Field(default=None, gt=0)
+    centreline_band_px: int = Field(default=5, ge=1)
     # A frame that cannot be decoded: stop with an error naming it, or label it
     # invalid and go on (counted in reports/label.json).
     skip_undecodable: bool = False

@@ -3,7 +3,9 @@
 The labels table (docs/architecture.md, docs/labels.md) has one row per frame:
 ``session_id, frame_index, t_ns, collision, valid, n_components,
 contact_x_px, contact_y_px, cm_area_px`` and, for alignment and later
-localisation, ``cm_only_area_px, cm_cx_px, cm_cy_px, tip_x_px, tip_y_px``.
+localisation, ``cm_only_area_px, cm_cx_px, cm_cy_px, tip_x_px, tip_y_px``
+and ``contact_s_mm``: the contact point's arc length along the CM from its
+base (``vision.arclength``; NaN without a contact).
 """
 
 from __future__ import annotations
@@ -24,7 +26,7 @@ FRAME_INPUT_COLUMNS = ("session_id", "t_ns", "frame_index", "data")
 LABEL_COLUMNS = (
     "session_id", "frame_index", "t_ns", "collision", "valid", "n_components",
     "contact_x_px", "contact_y_px", "cm_area_px",
-    "cm_only_area_px", "cm_cx_px", "cm_cy_px", "tip_x_px", "tip_y_px",
+    "cm_only_area_px", "cm_cx_px", "cm_cy_px", "tip_x_px", "tip_y_px", "contact_s_mm",
 )
 _FLOAT_FIELDS = ("contact_x_px", "contact_y_px", "cm_cx_px", "cm_cy_px", "tip_x_px", "tip_y_px")
 
@@ -106,10 +108,12 @@ def label_frames(
             idxs.append(fidx)
             tns.append(batch["t_ns"].to_numpy())
             bar.advance(task, len(batch))
-    return _to_table(sids, idxs, tns, rows)
+    return _to_table(sids, idxs, tns, rows, cfg.px_per_mm)
 
 
-def _to_table(sids: list[np.ndarray], idxs: list[np.ndarray], tns: list[np.ndarray], rows: list[FrameLabel]) -> pd.DataFrame:
+def _to_table(
+    sids: list[np.ndarray], idxs: list[np.ndarray], tns: list[np.ndarray], rows: list[FrameLabel], px_per_mm: float
+) -> pd.DataFrame:
     def cat(parts: list[np.ndarray], dtype: object) -> np.ndarray:
         return np.concatenate(parts).astype(dtype) if parts else np.empty(0, dtype)  # type: ignore[call-overload]
 
@@ -127,5 +131,6 @@ def _to_table(sids: list[np.ndarray], idxs: list[np.ndarray], tns: list[np.ndarr
     )
     for name in _FLOAT_FIELDS:
         out[name] = np.fromiter((getattr(r, name) for r in rows), np.float64, len(rows))
+    out["contact_s_mm"] = np.fromiter((r.contact_s_px for r in rows), np.float64, len(rows)) / px_per_mm
     out = out[list(LABEL_COLUMNS)]
     return out.sort_values(["session_id", "t_ns", "frame_index"], kind="stable").reset_index(drop=True)

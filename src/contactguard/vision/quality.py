@@ -69,7 +69,15 @@ def session_quality(labels: pd.DataFrame, gt: pd.DataFrame, clock: dict[str, flo
 
     frame_period = float(np.median(np.diff(scene))) if scene.size > 1 else np.nan
     lags = _transition_lags(scene[valid], label[valid], gt_t, gt_c, frame_period)
+    # location: frames that both the camera and the truth call a contact
+    loc_err = np.empty(0)
+    if "contact_s_m" in gt.columns and "contact_s_mm" in labels.columns:
+        s_true = gt["contact_s_m"].to_numpy(np.float64)[k] * 1e3
+        s_vis = labels["contact_s_mm"].to_numpy(np.float64)
+        both = m & valid & (label == 1) & (truth == 1) & np.isfinite(s_true) & np.isfinite(s_vis)
+        loc_err = s_vis[both] - s_true[both]
     return {
+        "_location_error_mm": loc_err,
         "frames": int(len(labels)),
         "frames_with_ground_truth": int(m.sum()),
         "valid_frames": int(valid.sum()),
@@ -124,7 +132,26 @@ def _lag_summary(lags: list[int]) -> dict[str, Any]:
     }
 
 
-def measure(labels: pd.DataFrame, sessions: pd.DataFrame, ground_truth: pd.DataFrame | None) -> dict[str, Any]:
+def location_summary(err_mm: np.ndarray, px_per_mm: float | None = None) -> dict[str, Any]:
+    """Median, p90 and bias of signed location errors (mm), and the same in pixels."""
+    a = np.abs(err_mm)
+    if a.size == 0:
+        return {"n": 0, "median_abs_mm": None, "p90_abs_mm": None, "mean_mm": None}
+    out: dict[str, Any] = {
+        "n": int(a.size),
+        "median_abs_mm": float(np.median(a)),
+        "p90_abs_mm": float(np.quantile(a, 0.9)),
+        "mean_mm": float(np.mean(err_mm)),  # bias: + means beyond the true point, towards the tip
+    }
+    if px_per_mm:
+        out["median_abs_px"] = out["median_abs_mm"] * px_per_mm
+        out["p90_abs_px"] = out["p90_abs_mm"] * px_per_mm
+    return out
+
+
+def measure(
+    labels: pd.DataFrame, sessions: pd.DataFrame, ground_truth: pd.DataFrame | None, px_per_mm: float | None = None
+) -> dict[str, Any]:
     """The agreement block of reports/label.json: overall, per session, per material.
 
     Sessions without ground truth or without a recorded camera clock are
@@ -139,6 +166,7 @@ def measure(labels: pd.DataFrame, sessions: pd.DataFrame, ground_truth: pd.DataF
     releases: list[int] = []
     missed = spurious = 0
     by_material: dict[str, dict[str, int]] = {}
+    loc_by_material: dict[str, list[np.ndarray]] = {}
     for sid, lab in labels.groupby("session_id", sort=True):
         sid = str(sid)
         if sid not in gt_groups or sid not in clocks:
@@ -146,6 +174,9 @@ def measure(labels: pd.DataFrame, sessions: pd.DataFrame, ground_truth: pd.DataF
             continue
         q = session_quality(lab.sort_values("t_ns"), gt_groups[sid], clocks[sid])
         lags = q.pop("_lags")
+        loc = q.pop("_location_error_mm")
+        loc_by_material.setdefault(materials.get(sid, "?"), []).append(loc)
+        q["location_median_abs_mm"] = float(np.median(np.abs(loc))) if loc.size else None
         onsets += lags["onset"]
         releases += lags["release"]
         missed += lags["missed"]
@@ -175,6 +206,13 @@ def measure(labels: pd.DataFrame, sessions: pd.DataFrame, ground_truth: pd.DataF
             "spurious_transitions": spurious,
         },
         "agreement_by_material": {m: (v["agreeing"] / v["frames"] if v["frames"] else None) for m, v in sorted(by_material.items())},
+        # the contact point's arc length from the base (vision.arclength) against the
+        # simulator's, on frames both call a contact; one pixel is 1/px_per_mm mm
+        "location": {
+            "pixel_mm": 1.0 / px_per_mm if px_per_mm else None,
+            **location_summary(np.concatenate([e for v in loc_by_material.values() for e in v] or [np.empty(0)]), px_per_mm),
+            "by_material": {m: location_summary(np.concatenate(v), px_per_mm) for m, v in sorted(loc_by_material.items())},
+        },
         "per_session": per_session,
         "not_measured": not_measured,
     }

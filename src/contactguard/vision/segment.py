@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from contactguard.vision.arclength import arc_length_px, centreline_px
 from contactguard.vision.config import VisionConfig
 
 
@@ -43,6 +44,8 @@ class FrameLabel:
     tip_y_px: float
     contact_x_px: float  # centroid of the CM pixels touching the obstacle part
     contact_y_px: float
+    # arc length (px) along the CM's centreline from its base to the contact point
+    contact_s_px: float = math.nan
 
 
 _K3 = np.ones((3, 3), np.uint8)
@@ -196,9 +199,12 @@ class Segmenter:
         if bxs.size == 0:
             bys, bxs = np.nonzero(obstacle)
         tx, ty = self.tip(cm_part if cm_part.any() else mask, x0, y0, labels.shape)
+        contact = (float(bxs.mean()), float(bys.mean()))
+        line = centreline_px(cm_part if cm_part.any() else mask, (bx - x0, by - y0), cfg.centreline_band_px)
+        s_px = arc_length_px(line, contact, cfg.cm_length_mm * cfg.px_per_mm if cfg.cm_length_mm else math.inf)
         return FrameLabel(
             True, True, n_large, int(areas[cm]), int(xs.size), float(xs.mean() + x0), float(ys.mean() + y0),
-            tx, ty, float(bxs.mean() + x0), float(bys.mean() + y0),
+            tx, ty, contact[0] + x0, contact[1] + y0, s_px,
         )
 
 
