@@ -151,6 +151,7 @@ stages:
     params:
       - align
       - sim.cables.lever_arm_mm
+      - source.topics.force
     outs:
       - data/processed:
           persist: true

@@ -13,6 +13,7 @@ source:
     camera: /camera/overhead/image/compressed
     motors: /cm/motors/state
     ground_truth: /sim/ground_truth
+    force: /sim/ground_truth
   manifest: manifest.csv
   channel_names:
   - f0_n0

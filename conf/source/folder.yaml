@@ -8,6 +8,7 @@ topics:
   camera: /camera/overhead/image/compressed
   motors: /cm/motors/state
   ground_truth: /sim/ground_truth
+  force: /sim/ground_truth   # force_n labels (N) for the force model; null: none, no force model
 # manifest.csv at the root of `path` supplies or overrides role/material/placement_id
 manifest: manifest.csv
 # names of the FBG values when a recording does not name them (ROS 2 Float64MultiArray)

@@ -56,7 +56,7 @@ def test_each_sample_gets_the_latest_motor_state_at_or_before_it(data, params) -
     offline, _, meta, report = build_dataset(s.sessions, s.fbg, labels, s.ground_truth, cfg, motors=motors, progress=False)
     actuation = ["position_left_m", "position_right_m", "tension_left_n", "tension_right_n", "bend_cmd_rad", "tension_diff_n", "tension_sum_n"]
     assert meta["feature_columns"][-7:] == actuation and meta["features"]["actuation"] is True
-    assert list(offline.columns[-9:]) == [*actuation, "label", "gt_contact"]
+    assert list(offline.columns[-12:]) == [*actuation, "label", "gt_contact", "label_s_mm", "gt_s_mm", "gt_force_n"]
     t = offline["t_ns"].to_numpy()
     t_motor = motors["t_ns"].to_numpy()
     latest = np.searchsorted(t_motor, t, side="right") - 1

@@ -53,7 +53,13 @@ def test_offset_estimate_lands_within_a_frame_of_the_truth(data, params) -> None
 def test_samples_get_labels_on_the_fbg_clock(data, params) -> None:  # type: ignore[no-untyped-def]
     s, labels = data
     offline, unseen, meta, report = build_dataset(s.sessions, s.fbg, labels, s.ground_truth, params.align, progress=False)
-    assert list(offline.columns) == ["session_id", "placement_id", "material", "role", "t_ns", *meta["feature_columns"], "label", "gt_contact"]
+    assert list(offline.columns) == [
+        "session_id", "placement_id", "material", "role", "t_ns", *meta["feature_columns"], "label", "gt_contact",
+        "label_s_mm", "gt_s_mm", "gt_force_n",
+    ]
+    # the vision location rides with the collision label only
+    assert offline.loc[offline["label"] == 0, "label_s_mm"].isna().all()
+
     assert set(offline["session_id"]) == {"off0"} and set(unseen["session_id"]) == {"uns0"}
     assert offline["label"].dtype == np.int8 and offline["gt_contact"].dtype == np.int8
     channels = [f"f{f}_n{n}" for f in range(3) for n in range(3)]
@@ -65,6 +71,8 @@ def test_samples_get_labels_on_the_fbg_clock(data, params) -> None:  # type: ign
         "features": fitted,
         "label": "label",
         "group": "placement_id",
+        "location_label": "label_s_mm",
+        "force_label": "gt_force_n",  # the synthetic ground truth records the force
         "wavelength_range_nm": meta["wavelength_range_nm"],
     }
     # the raw wavelengths the offline session held, per channel: what the runner's plausibility check widens

@@ -6,8 +6,12 @@ tolerance, drop and count samples left without one, compute the features.
 Features other than raw use a per-channel reference wavelength: given in
 config, or fitted here from the offline sessions' first seconds (never the
 unseen ones), and stored with the spec in dataset.json.
-The simulator's ground truth rides along as ``gt_contact`` (never a feature)
-and its camera clock only measures the estimate. With
+The simulator's ground truth rides along as ``gt_contact``, ``gt_s_mm`` (the
+contact's arc length from the base) and ``gt_force_n`` (never features), and
+its camera clock only measures the estimate. The vision label's contact
+location rides along the collision label as ``label_s_mm`` (NaN without a
+contact); ``gt_force_n`` is the force label where the recording has a force
+topic (``source.topics.force``), NaN without one. With
 ``align.features.actuation`` on, the motor state joins each sample
 (``dataset.actuation``), after the FBG features.
 """
@@ -78,8 +82,11 @@ def align_session(
     cfg: AlignConfig,
     *,
     features: FeatureSpec | None = None,
+    with_force: bool = True,
 ) -> SessionAlignment:
     """One session's labelled samples (columns of the dataset tables) and its report block.
+
+    ``with_force``: the recording's force topic labels ``gt_force_n`` (else NaN).
 
     Features from ``features`` (default ``cfg.features``); ``build_dataset``
     passes none and adds them with :func:`add_features` once the reference is fitted.
@@ -92,7 +99,11 @@ def align_session(
 
     clock = _estimate(valid, t_fbg, w, channel_names, cfg)
     right = pd.DataFrame(
-        {"t_label_ns": clock.corrected(valid["t_ns"].to_numpy(np.int64)), "label": valid["collision"].to_numpy(np.int8)}
+        {
+            "t_label_ns": clock.corrected(valid["t_ns"].to_numpy(np.int64)),
+            "label": valid["collision"].to_numpy(np.int8),
+            "label_s_mm": valid["contact_s_mm"].to_numpy(np.float64) if "contact_s_mm" in valid.columns else np.nan,
+        }
     ).sort_values("t_label_ns", kind="stable")
     left = pd.DataFrame({"t_ns": t_fbg, "_row": np.arange(len(t_fbg))})
     merged = pd.merge_asof(
@@ -113,6 +124,10 @@ def align_session(
     )
     table["label"] = merged["label"].to_numpy()[has].astype(np.int8)
     table["gt_contact"] = _gt_at(ground_truth, t_fbg[rows])
+    label_s = merged["label_s_mm"].to_numpy(np.float64)[has]
+    table["label_s_mm"] = np.where(table["label"].to_numpy() > 0, label_s, np.nan)
+    table["gt_s_mm"] = _gt_value_at(ground_truth, t_fbg[rows], "contact_s_m", 1e3)
+    table["gt_force_n"] = _gt_value_at(ground_truth, t_fbg[rows], "force_n", 1.0) if with_force else np.nan
 
     report: dict[str, Any] = {
         "role": str(session["role"]),
@@ -258,6 +273,20 @@ def _gt_at(ground_truth: pd.DataFrame | None, t_ns: np.ndarray) -> np.ndarray:
     return np.where(exact, g_c[j], -1).astype(np.int8)
 
 
+def _gt_value_at(ground_truth: pd.DataFrame | None, t_ns: np.ndarray, column: str, scale: float) -> np.ndarray:
+    """A ground-truth column (times ``scale``) at each sample time; NaN where none was recorded."""
+    if ground_truth is None or ground_truth.empty or column not in ground_truth.columns or t_ns.size == 0:
+        return np.full(t_ns.size, np.nan)
+    gt = ground_truth.sort_values("t_ns")
+    g_t = gt["t_ns"].to_numpy(np.int64)
+    g_v = gt[column].to_numpy(np.float64) * scale
+    j = np.clip(np.searchsorted(g_t, t_ns), 0, g_t.size - 1)
+    return np.where(g_t[j] == t_ns, g_v[j], np.nan)
+
+
+TARGET_COLUMNS = ("label_s_mm", "gt_s_mm", "gt_force_n")
+
+
 def build_dataset(
     sessions: pd.DataFrame,
     fbg: pd.DataFrame,
@@ -267,10 +296,12 @@ def build_dataset(
     *,
     motors: pd.DataFrame | None = None,
     progress: bool | None = None,
+    with_force: bool = True,
 ) -> tuple[pd.DataFrame, pd.DataFrame, dict[str, Any], dict[str, Any]]:
     """``(offline, unseen, dataset_json, report)`` from the ingest tables and the labels.
 
-    ``motors`` (motors.parquet) is read only with ``cfg.features.actuation`` on.
+    ``motors`` (motors.parquet) is read only with ``cfg.features.actuation`` on;
+    ``with_force`` false (no force topic): ``gt_force_n`` is NaN throughout.
     """
     import sys
 
@@ -298,7 +329,7 @@ def build_dataset(
         if s_fbg is None or s_fbg.empty:
             per_session[sid] = {"role": str(session["role"]), "fbg_samples": 0, "labelled_samples": 0, "dropped_samples": 0, "labelled_fraction": 0.0}
             continue
-        result = align_session(session, s_fbg, lab_by.get(sid, empty_labels), gt_by.get(sid), channel_names, cfg, features=FeatureSpec())
+        result = align_session(session, s_fbg, lab_by.get(sid, empty_labels), gt_by.get(sid), channel_names, cfg, features=FeatureSpec(), with_force=with_force)
         if actuation:
             result = add_actuation(result, motors_by.get(sid), cfg.features, motor_names, sid)
         results[sid] = (result, s_fbg["t_ns"].to_numpy(np.int64), str(session["role"]))
@@ -306,7 +337,7 @@ def build_dataset(
     spec, reference = _fitted_spec(cfg, results, channel_names)
     names = feature_names(spec, channel_names) + actuation_names(spec, motor_names)
     tables = [add_features(r, spec, channel_names).table for r, _, _ in results.values()]
-    columns = [*ID_COLUMNS, *names, "label", "gt_contact"]
+    columns = [*ID_COLUMNS, *names, "label", "gt_contact", *TARGET_COLUMNS]
     data = pd.concat(tables, ignore_index=True) if tables else pd.DataFrame(columns=columns)
     data = data[columns]
     offline = data[data["role"] == "offline"].reset_index(drop=True)
@@ -319,6 +350,10 @@ def build_dataset(
         "features": spec.model_dump(mode="json"),
         "label": "label",
         "group": "placement_id",
+        # regression targets (NaN where not labelled): the vision contact location,
+        # the true one and the force (docs/labels.md)
+        "location_label": "label_s_mm",
+        "force_label": "gt_force_n" if with_force and bool(np.isfinite(offline["gt_force_n"]).any()) else None,
         "wavelength_range_nm": wavelength_range(fbg, sessions, channel_names),
     }
     summary = {**_summary(per_session), "reference_wavelength": reference}

@@ -16,6 +16,10 @@ class TopicsConfig(Section):
     camera: str = "/camera/overhead/image/compressed"
     motors: str = "/cm/motors/state"
     ground_truth: str = "/sim/ground_truth"
+    # The contact force label (``force_n``, N): the simulator's ground truth carries it;
+    # null: the recordings have none, and no force model is trained. Only the
+    # ground-truth topic (and a CSV session's ground_truth.csv) is read for it so far.
+    force: str | None = "/sim/ground_truth"
 
 
 class SourceConfig(Section):

@@ -41,10 +41,12 @@ def run(params: Any, *, progress: bool | None = None, log_mlflow: bool = True) -
     sessions = read_sessions(paths.SESSIONS)
     fbg = _read(paths.FBG, "ingest")
     labels = _read(paths.LABELS, "label")
-    gt = _read(paths.GROUND_TRUTH, "ingest", ["session_id", "t_ns", "contact"], required=False)
+    gt = _read(paths.GROUND_TRUTH, "ingest", required=False)
     motors = _read(paths.MOTORS, "ingest", required=False) if cfg.features.actuation else None
     assert fbg is not None and labels is not None
-    offline, unseen, meta, report = build_dataset(sessions, fbg, labels, gt, cfg, motors=motors, progress=progress)
+    offline, unseen, meta, report = build_dataset(
+        sessions, fbg, labels, gt, cfg, motors=motors, progress=progress, with_force=params.source.topics.force is not None
+    )
 
     # the folder is one DVC output: write it whole, then swap it in
     with atomic_path(paths.PROCESSED) as tmp:
@@ -58,6 +60,7 @@ def run(params: Any, *, progress: bool | None = None, log_mlflow: bool = True) -
         "offline_collision_fraction": float(offline["label"].mean()) if len(offline) else None,
         "unseen_collision_fraction": float(unseen["label"].mean()) if len(unseen) else None,
         "feature_columns": meta["feature_columns"],
+        "force_label": meta["force_label"],
         **report,
     }
     write_json_atomically(report, paths.ALIGN_REPORT)

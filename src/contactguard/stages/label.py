@@ -47,8 +47,8 @@ def run(params: Any, *, progress: bool | None = None, log_mlflow: bool = True) -
     elapsed = time.perf_counter() - t0
     write_table_atomically(labels, paths.LABELS)
 
-    gt = read_optional_table(paths.GROUND_TRUTH, ["session_id", "t_ns", "contact"])
-    quality = measure(labels, sessions, gt)
+    gt = read_optional_table(paths.GROUND_TRUTH, ["session_id", "t_ns", "contact", "contact_s_m"])
+    quality = measure(labels, sessions, gt, cfg.px_per_mm)
     picked = _figure_rows(labels, cfg.figure_frames)
     figure = render(picked, labels, cfg, FIGURE) if len(picked) else None
 
@@ -92,6 +92,10 @@ def _log(params: Any, report: dict[str, Any], figure: Path | None) -> None:
             for k, v in report.items()
             if k in ("frames", "valid_frames", "collision_frames", "frames_per_s", "agreement_with_ground_truth") and v is not None
         }
+        loc = report["location"]
+        if loc["n"]:
+            metrics["location_median_abs_mm"] = loc["median_abs_mm"]
+            metrics["location_p90_abs_mm"] = loc["p90_abs_mm"]
         lag = report["lag_frames"]["all"]
         if lag["n"]:
             metrics["lag_mean_frames"] = lag["mean_frames"]
@@ -108,8 +112,10 @@ def main() -> None:
     agreement = report["agreement_with_ground_truth"]
     shown = "n/a" if agreement is None else f"{agreement:.4f}"
     rate = report["frames_per_s"] or 0.0
+    loc = report["location"]
+    where = f"; contact location error median {loc['median_abs_mm']:.2f} mm, p90 {loc['p90_abs_mm']:.2f} mm" if loc["n"] else ""
     print(
         f"labelled {report['frames']} frames ({report['collision_frames']} collision) at "
-        f"{rate:.0f} frames/s; agreement with ground truth {shown}; wrote {paths.LABELS}",
+        f"{rate:.0f} frames/s; agreement with ground truth {shown}{where}; wrote {paths.LABELS}",
         flush=True,
     )
