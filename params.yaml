@@ -248,6 +248,19 @@ model:
   threshold_gap: 0.2
   threshold_rule: events
   threshold_max_false_alarms_per_min: 0.5
+  regression:
+    enabled: true
+    n_estimators:
+    - 200
+    max_depth:
+    - 3
+    - 5
+    learning_rate:
+    - 0.1
+    - 0.3
+    max_rows: 6000
+    group_folds: 4
+    select_by: mean_abs
 tune:
   backend: local
   dask_address: ''

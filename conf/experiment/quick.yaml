@@ -10,6 +10,12 @@ sim:
   - {material: abs, count: 2, duration_s: 20.0}
   - {material: hand, count: 1, duration_s: 40.0}
 # tune and train: a tiny search on a few rows
+model:
+  regression:
+    n_estimators: [30]
+    max_depth: [3]
+    learning_rate: [0.3]
+    max_rows: 1500
 tune:
   max_rows: 1500
   stage1:

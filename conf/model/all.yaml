@@ -20,3 +20,15 @@ threshold_gap: 0.2
 # offline session (placements, stylus, free sweeps); roc: Youden's J
 threshold_rule: events
 threshold_max_false_alarms_per_min: 0.5
+# train: contact location (mm from the base) and force (N) regressors of the same
+# library, fitted on the offline contact samples and shipped inside model.onnx
+# (training/regression.py). A small grid, chosen by grouped CV (GroupKFold over
+# placements) on at most max_rows contact rows, by the out-of-fold mean |error|.
+regression:
+  enabled: true
+  n_estimators: [200]
+  max_depth: [3, 5]
+  learning_rate: [0.1, 0.3]
+  max_rows: 6000
+  group_folds: 4
+  select_by: mean_abs

@@ -71,6 +71,9 @@ class ModelMetadata:
     # the raw wavelengths the training data saw, per channel in channel_names order:
     # {"min": [...], "max": [...]} (nm; align's dataset.json); None for older models
     wavelength_range_nm: dict[str, list[float]] | None = None
+    # regressors inside model.onnx, by output name ("location" mm, "force" N):
+    # {"label", "unit", "params", "cv", "onnx_max_abs_diff", ...}; {} for none
+    targets: dict[str, Any] = field(default_factory=dict)
 
     REQUIRED = ("library", "feature_columns")
 

@@ -11,6 +11,7 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from contactguard import paths, training
@@ -117,3 +118,38 @@ def test_train_logs_the_native_model_and_metadata_to_mlflow(project: Path, offli
     pyfunc = mlflow.pyfunc.load_model(f"models:/{logged.model_id}")
     assert pyfunc.metadata.signature is not None
     np.testing.assert_allclose(np.asarray(pyfunc.predict(offline.X[:20])).ravel(), training.load_native(paths.model_dir("xgboost")).predict_proba(offline.X[:20]), atol=1e-6)
+
+
+def test_location_and_force_regressors_travel_inside_the_classifiers_onnx(project: Path, offline) -> None:
+    """One model.onnx (one sha256, one registered version) computes the collision
+    probability, the contact location (mm) and the force (N); each regressor
+    was chosen by grouped CV on contact samples and matches its native model."""
+    from contactguard.artifact import load
+    from contactguard.learners.regressor import onnx_values
+
+    p = _tuned("lightgbm", offline)
+    meta = training.train(p, "lightgbm", offline, log_mlflow=False)
+    assert set(meta["targets"]) == {"location", "force"}
+    loc = meta["targets"]["location"]
+    assert loc["label"] == "label_s_mm" and loc["unit"] == "mm" and loc["onnx_max_abs_diff"] <= loc["onnx_parity_atol"]
+    assert len(loc["cv"]["grid"]) == len(p.model.regression.n_estimators) * len(p.model.regression.max_depth) * len(p.model.regression.learning_rate)
+    art = load(paths.model_dir("lightgbm"))
+    contact = (offline.y == 1) & np.isfinite(offline.targets["label_s_mm"])
+    s_mm = onnx_values(art.onnx_bytes, offline.X[contact], "location")
+    # the synthetic contacts sit at 12 or 22 mm: the model tells them apart
+    assert np.median(np.abs(s_mm - offline.targets["label_s_mm"][contact])) < 2.0
+    # and the classifier in the same graph is the one the metadata describes
+    np.testing.assert_allclose(art.probabilities(pd.DataFrame(offline.X, columns=offline.feature_columns)),
+                               training.load_native(paths.model_dir("lightgbm")).predict_proba(offline.X), atol=1e-5)
+
+
+def test_without_a_force_label_no_force_model_and_nothing_fails(project: Path, offline) -> None:
+    import onnx
+
+    spec = {**offline.spec, "force_label": None}
+    data = replace(offline, spec=spec)
+    p = _tuned("sklearn_hist", data)
+    meta = training.train(p, "sklearn_hist", data, log_mlflow=False)
+    assert set(meta["targets"]) == {"location"}
+    outputs = [o.name for o in onnx.load(str(paths.model_dir("sklearn_hist") / "model.onnx")).graph.output]
+    assert outputs == ["label", "probabilities", "location"]

@@ -90,6 +90,11 @@ def make_offline(
                 **cols,
                 "label": label,
                 "gt_contact": gt,
+                # where and how hard: the contact node's arc length (mm) as the camera
+                # labels it, the true one, and a force that grows with the penetration
+                "label_s_mm": np.where(label > 0, 12.0 + 10.0 * contact_node + np.random.default_rng(seed + 100 + p).normal(0.0, 0.3, size=n), np.nan),
+                "gt_s_mm": np.where(gt > 0, 12.0 + 10.0 * contact_node, np.nan),
+                "gt_force_n": 4.0 * penetration,
             }
         )
         frames.append(frame)
@@ -100,6 +105,8 @@ def make_offline(
         "features": {"kind": "wavelength_shift_pm+node_mean", "source": "tests/support/tuning.py"},
         "label": "label",
         "group": "placement_id",
+        "location_label": "label_s_mm",
+        "force_label": "gt_force_n",
         # as align writes it: here the shifts stand in for the raw wavelengths
         "wavelength_range_nm": {"min": df[names].min().tolist(), "max": df[names].max().tolist()},
     }

@@ -13,6 +13,23 @@ from contactguard.section import Section
 Library = Literal[LIBRARIES]  # type: ignore[valid-type]
 
 
+class RegressionConfig(Section):
+    """Location (mm) and force (N) regressors trained beside each classifier
+    (training.regression): a small grid searched by grouped CV on the offline
+    contact samples, then fitted on all of them."""
+
+    enabled: bool = True
+    n_estimators: list[int] = Field(default_factory=lambda: [200], min_length=1)
+    max_depth: list[int] = Field(default_factory=lambda: [3, 5], min_length=1)
+    learning_rate: list[float] = Field(default_factory=lambda: [0.1, 0.3], min_length=1)
+    # the grid's fits use a seeded random subset of at most this many contact rows
+    max_rows: int | None = Field(default=6000, ge=100)
+    # GroupKFold over placements (0: leave one placement out)
+    group_folds: int = Field(default=4, ge=0)
+    # the configuration with the smallest out-of-fold error by this statistic (mm, N)
+    select_by: Literal["mean_abs", "median_abs", "p90_abs"] = "mean_abs"
+
+
 class ModelConfig(Section):
     libraries: list[Library] = Field(min_length=1)
     n_threads: int = Field(ge=1)
@@ -33,3 +50,5 @@ class ModelConfig(Section):
     # "roc", Youden's J as above
     threshold_rule: Literal["events", "roc"] = "events"
     threshold_max_false_alarms_per_min: float = Field(default=0.5, gt=0)
+    # contact location and force regressors, in the same model folder
+    regression: RegressionConfig = RegressionConfig()

@@ -24,8 +24,10 @@ from contactguard.evaluation.evaluate import out_of_fold_metrics
 from contactguard.evaluation.intervals import flat_bounds
 from contactguard.learners import build, get_learner
 from contactguard.learners.base import Knobs, Learner
+from contactguard.learners.regressor import merge_outputs
 from contactguard.learners.onnx_export import PARITY_ATOL, check_parity, onnx_proba
 from contactguard.training.params import StageParams, check_library
+from contactguard.training.regression import fit_targets
 from contactguard.training.search import read_tune_report
 from contactguard.training.thresholds import choose as choose_thresholds
 from contactguard.tuning.cv import grouped
@@ -82,6 +84,12 @@ def fit_model(params: StageParams, library: str, data: OfflineData, report: dict
     onnx_model = learner.to_onnx()
     native_p = learner.predict_proba(data.X)
     max_diff = check_parity(library, native_p, onnx_proba(onnx_model, data.X))
+    # location and force regressors join the classifier's graph: one model.onnx
+    fitted = fit_targets(library, data, params.model.regression, params.seed, params.model.n_threads)
+    if fitted:
+        onnx_model = merge_outputs(onnx_model, {f.name: f.onnx for f in fitted})
+        # the merged graph computes the same probabilities and values
+        check_parity(library, native_p, onnx_proba(onnx_model, data.X))
 
     select_by = report.get("select_by", params.cv.select_by)
     metadata = ModelMetadata(
@@ -100,6 +108,7 @@ def fit_model(params: StageParams, library: str, data: OfflineData, report: dict
         onnx_parity_atol=PARITY_ATOL,
         thresholds=thresholds.to_dict(),
         wavelength_range_nm=data.spec.get("wavelength_range_nm"),
+        targets={f.name: f.info for f in fitted},
         cv={
             "select_by": select_by,
             "score": report["chosen"][select_by]["mean"],
@@ -147,6 +156,12 @@ def train(params: StageParams, library: str, data: OfflineData, log_mlflow: bool
                 "onnx_max_abs_diff": metadata["onnx_max_abs_diff"],
                 "threshold_on": metadata["thresholds"]["on"],
                 "threshold_off": metadata["thresholds"]["off"],
+            }
+            | {
+                f"{name}_oof_{k}": v
+                for name, t in metadata["targets"].items()
+                for k, v in t["cv"]["chosen"].items()
+                if k != "n" and v is not None
             }
         )
         mlflow.set_tags({"data_hash": metadata["data_hash"], "onnx_sha256": metadata["onnx_sha256"]})

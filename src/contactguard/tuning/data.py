@@ -17,7 +17,12 @@ import pandas as pd
 from contactguard.io import read_json, sha256_file as file_sha256
 from contactguard.errors import DatasetError
 
-NEVER_FEATURES = ("gt_contact", "t_ns", "label", "session_id", "placement_id", "material", "role")
+NEVER_FEATURES = (
+    "gt_contact", "t_ns", "label", "session_id", "placement_id", "material", "role", "label_s_mm", "gt_s_mm", "gt_force_n",
+)
+# regression targets the dataset may carry (NaN where not labelled): the vision
+# contact location, the true one, the force label
+TARGET_COLUMNS = ("label_s_mm", "gt_s_mm", "gt_force_n")
 DATASET_JSON = "dataset.json"
 
 
@@ -34,6 +39,8 @@ class OfflineData:
     t_ns: np.ndarray | None = None  # int64 sample time per row
     # simulator truth per row (-1 where none), for event metrics only: never a feature
     gt_contact: np.ndarray | None = None
+    # regression targets per row (TARGET_COLUMNS the table has; NaN where not labelled)
+    targets: dict[str, np.ndarray] | None = None
 
     @property
     def feature_columns(self) -> list[str]:
@@ -45,6 +52,7 @@ class OfflineData:
             None if self.sessions is None else self.sessions[rows],
             None if self.t_ns is None else self.t_ns[rows],
             None if self.gt_contact is None else self.gt_contact[rows],
+            None if self.targets is None else {k: v[rows] for k, v in self.targets.items()},
         )
 
 
@@ -83,6 +91,7 @@ def from_frame(df: pd.DataFrame, spec: dict[str, Any], source: str = "offline", 
         df["session_id"].astype(str).to_numpy() if timed else None,
         df["t_ns"].to_numpy(dtype=np.int64) if timed else None,
         df["gt_contact"].to_numpy(dtype=np.int8) if "gt_contact" in df.columns else None,
+        {c: df[c].to_numpy(dtype=np.float64) for c in TARGET_COLUMNS if c in df.columns},
     )
 
 
@@ -93,7 +102,7 @@ def load_offline(parquet: str | Path, spec_path: str | Path | None = None) -> Of
     spec = read_spec(spec_path or p.parent / DATASET_JSON)
     df = pd.read_parquet(p)
     data = from_frame(df, spec, str(p), file_sha256(p))
-    return OfflineData(data.X, data.y, data.groups, spec, data.data_hash, p, data.sessions, data.t_ns, data.gt_contact)
+    return OfflineData(data.X, data.y, data.groups, spec, data.data_hash, p, data.sessions, data.t_ns, data.gt_contact, data.targets)
 
 
 def sample_rows(n_rows: int, max_rows: int | None, seed: int) -> np.ndarray:

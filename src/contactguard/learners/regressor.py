@@ -1,0 +1,214 @@
+"""The regression variant of every library: contact location (mm) and force (N).
+
+A :class:`Regressor` is built like a :class:`~contactguard.learners.base.Learner`
+(the paper's knobs, a seed, threads) and uses that library's own knob mapping
+(``Learner.native_params``) with the library's squared-error objective:
+sklearn's ``GradientBoostingRegressor`` and ``HistGradientBoostingRegressor``,
+XGBoost's ``reg:squarederror`` and LightGBM's ``regression``. It fits on
+float32 features, predicts float64 values, and exports to ONNX with one float32
+input "input" [N, F] and one float32 output named for its target [N, 1], split
+thresholds floored to float32 as the classifiers' are (``onnx_export``), so the
+export's values match the native model's within :data:`PARITY_ATOL`.
+
+:func:`merge_outputs` adds such graphs to the collision classifier's: one
+``model.onnx``, one sha256, one registered version, so a localiser can never be
+paired with a classifier of another run.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from contactguard.errors import ModelError
+from contactguard.learners.base import Knobs, as_features
+
+INPUT = "input"
+# |native - ONNX| allowed, in the target's unit (mm, N): float32 sums of a few
+# hundred leaves of values up to ~35 round at ~1e-5
+PARITY_ATOL = 1e-3
+
+
+class Regressor:
+    """A gradient-boosting regressor of ``library`` on the paper's knobs."""
+
+    def __init__(self, library: str, knobs: Knobs, seed: int = 0, n_threads: int = 1) -> None:
+        from contactguard.learners import build
+
+        self.library = library
+        self.knobs = knobs
+        self.seed = int(seed)
+        self.n_threads = int(n_threads)
+        self._learner = build(library, knobs, seed=seed, n_threads=n_threads)
+        self._model: Any = None
+        self.n_features: int | None = None
+
+    def native_params(self, n_features: int) -> dict[str, Any]:
+        p = dict(self._learner.native_params(n_features))
+        if self.library == "xgboost":
+            p["objective"] = "reg:squarederror"
+            p.pop("eval_metric", None)
+        elif self.library == "lightgbm":
+            p["objective"] = "regression"
+        return p
+
+    def fit(self, X: Any, y: Any) -> Regressor:
+        Xf = as_features(X)
+        yf = np.asarray(y, dtype=np.float64).ravel()
+        if len(Xf) != len(yf):
+            raise ModelError(f"{self.library} regressor: {len(Xf)} feature rows but {len(yf)} targets")
+        if len(yf) < 2 or not np.isfinite(yf).all():
+            raise ModelError(f"{self.library} regressor: needs at least 2 rows of finite targets (got {len(yf)})")
+        self.n_features = Xf.shape[1]
+        params = self.native_params(Xf.shape[1])
+        if self.library == "sklearn_gbm":
+            from sklearn.ensemble import GradientBoostingRegressor
+
+            self._model = GradientBoostingRegressor(**params).fit(Xf, yf)
+        elif self.library == "sklearn_hist":
+            from sklearn.ensemble import HistGradientBoostingRegressor
+            from threadpoolctl import threadpool_limits
+
+            with threadpool_limits(limits=self.n_threads, user_api="openmp"):
+                self._model = HistGradientBoostingRegressor(**params).fit(Xf, yf)
+        elif self.library == "xgboost":
+            import xgboost as xgb
+
+            dtrain = xgb.DMatrix(Xf, label=yf, nthread=self.n_threads)
+            self._model = xgb.train(params, dtrain, num_boost_round=self.knobs.n_estimators)
+        elif self.library == "lightgbm":
+            import lightgbm as lgb
+
+            self._model = lgb.train(params, lgb.Dataset(Xf, label=yf, params={"verbose": -1}), num_boost_round=self.knobs.n_estimators)
+        else:
+            raise ModelError(f"unknown library {self.library!r} for a regressor")
+        return self
+
+    def predict(self, X: Any) -> np.ndarray:
+        Xf = as_features(X)
+        if self.n_features is None:
+            raise ModelError(f"{self.library} regressor: not fitted")
+        if self.library == "xgboost":
+            import xgboost as xgb
+
+            out = self._model.predict(xgb.DMatrix(Xf, nthread=self.n_threads))
+        elif self.library == "lightgbm":
+            out = self._model.predict(Xf, num_threads=self.n_threads)
+        elif self.library == "sklearn_hist":
+            from threadpoolctl import threadpool_limits
+
+            with threadpool_limits(limits=self.n_threads, user_api="openmp"):
+                out = self._model.predict(Xf)
+        else:
+            out = self._model.predict(Xf)
+        return np.asarray(out, dtype=np.float64).ravel()
+
+    def to_onnx(self, output: str) -> Any:
+        """An ``onnx.ModelProto``: "input" float32 [N, F] -> ``output`` float32 [N, 1]."""
+        if self.n_features is None:
+            raise ModelError(f"{self.library} regressor: nothing to export; fit it first")
+        n = self.n_features
+        if self.library in ("sklearn_gbm", "sklearn_hist"):
+            from skl2onnx import convert_sklearn
+            from skl2onnx.common.data_types import FloatTensorType
+
+            from contactguard.learners.onnx_export import _skl2onnx_tree_fix
+
+            with _skl2onnx_tree_fix():
+                model = convert_sklearn(self._model, initial_types=[(INPUT, FloatTensorType([None, n]))])
+        elif self.library == "xgboost":
+            import onnxmltools
+            from onnxmltools.convert.common.data_types import FloatTensorType
+
+            model = onnxmltools.convert_xgboost(self._model, initial_types=[(INPUT, FloatTensorType([None, n]))])
+        else:
+            import onnxmltools
+            from onnxmltools.convert.common.data_types import FloatTensorType
+
+            from contactguard.learners.lightgbm import Lightgbm
+
+            floored = Lightgbm(self.knobs)
+            floored._booster = self._model
+            model = onnxmltools.convert_lightgbm(
+                floored._float32_thresholds(), initial_types=[(INPUT, FloatTensorType([None, n]))]
+            )
+        return _normalise(model, output, self.library)
+
+
+def _normalise(model: Any, output: str, library: str) -> Any:
+    from onnx import TensorProto
+
+    from contactguard.learners.onnx_export import _rename_value, _set_shape
+
+    g = model.graph
+    if len(g.input) != 1 or g.input[0].type.tensor_type.elem_type != TensorProto.FLOAT:
+        raise ModelError(f"{library} regressor: the ONNX export does not take one float32 input")
+    if g.input[0].name != INPUT:
+        old = g.input[0].name
+        for node in g.node:
+            node.input[:] = [INPUT if i == old else i for i in node.input]
+        g.input[0].name = INPUT
+    if len(g.output) != 1 or g.output[0].type.tensor_type.elem_type != TensorProto.FLOAT:
+        raise ModelError(f"{library} regressor: unexpected ONNX outputs {[o.name for o in g.output]}; expected one float tensor")
+    _rename_value(model, g.output[0].name, output)
+    _set_shape(g.output[0], ["N", 1])
+    return model
+
+
+def onnx_values(model: Any, X: np.ndarray, output: str) -> np.ndarray:
+    """The ``output`` column (n,) of an ONNX model for features ``X``."""
+    from contactguard.artifact import session
+
+    out = session(model).run([output], {INPUT: np.ascontiguousarray(X, dtype=np.float32)})[0]
+    return np.asarray(out, dtype=np.float64).reshape(len(X), -1)[:, 0]
+
+
+def check_parity(library: str, target: str, native: np.ndarray, onnx: np.ndarray, atol: float = PARITY_ATOL) -> float:
+    """Largest |native - ONNX| value; raise naming the library and target above ``atol``."""
+    diff = np.abs(np.asarray(native, np.float64) - np.asarray(onnx, np.float64))
+    worst = float(diff.max()) if diff.size else 0.0
+    if not worst <= atol:
+        raise ModelError(
+            f"{library}: the ONNX {target} regressor differs from the native model by {worst:.3g} "
+            f"(row {int(np.argmax(diff))}; allowed {atol:g}); the export is not faithful, do not ship it"
+        )
+    return worst
+
+
+def merge_outputs(classifier: Any, regressors: dict[str, Any]) -> Any:
+    """The classifier's ONNX graph with each regressor's graph added beside it:
+    the same "input", one more output per regressor (its name). Names inside
+    a regressor's graph get its output name as prefix."""
+    import onnx
+
+    merged = onnx.ModelProto()
+    merged.CopyFrom(classifier)
+    g = merged.graph
+    opsets = {o.domain: o.version for o in merged.opset_import}
+    for out_name, reg in regressors.items():
+        rg = reg.graph
+        keep = {INPUT, out_name}
+
+        def rename(name: str, keep: set[str] = keep, prefix: str = out_name) -> str:
+            return name if name in keep or not name else f"{prefix}__{name}"
+
+        for init in rg.initializer:
+            new = g.initializer.add()
+            new.CopyFrom(init)
+            new.name = rename(init.name)
+        for node in rg.node:
+            new = g.node.add()
+            new.CopyFrom(node)
+            new.name = rename(node.name) if node.name else f"{out_name}__node{len(g.node)}"
+            new.input[:] = [rename(i) for i in node.input]
+            new.output[:] = [rename(o) for o in node.output]
+        out = g.output.add()
+        out.CopyFrom(rg.output[0])
+        for o in reg.opset_import:
+            opsets[o.domain] = max(opsets.get(o.domain, 0), o.version)
+    del merged.opset_import[:]
+    for domain, version in opsets.items():
+        merged.opset_import.append(onnx.helper.make_opsetid(domain, version))
+    onnx.checker.check_model(merged)
+    return merged

@@ -1,0 +1,131 @@
+"""Location and force regressors trained beside a library's collision classifier.
+
+Which samples: the offline samples the camera labels a contact (``label`` 1)
+whose target is labelled: the location regressor learns the vision label's
+arc length (``label_s_mm``: what a lab has, never the simulator's truth), the
+force regressor the recording's force topic (``gt_force_n``; no force label in
+the dataset, no force model). Which configuration: the smallest out-of-fold
+error (``model.regression.select_by``) of a small grid, by GroupKFold over
+placements on a seeded subset of at most ``max_rows`` contact rows; then one
+fit on every contact row, exported to ONNX and checked against the native
+model (``learners.regressor.check_parity``). The exports join the
+classifier's ``model.onnx`` (``merge_outputs``) in ``fit.fit_model``.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from contactguard.learners.regressor import PARITY_ATOL, Regressor, check_parity, onnx_values
+from contactguard.learners.base import Knobs
+from contactguard.learners.config import RegressionConfig
+from contactguard.tuning.data import OfflineData, sample_rows
+
+#: target name -> (dataset column, unit); the ONNX output carries the target name
+TARGETS = {"location": ("label_s_mm", "mm"), "force": ("gt_force_n", "N")}
+
+
+@dataclass
+class FittedTarget:
+    name: str
+    onnx: Any
+    info: dict[str, Any]
+
+
+def error_stats(err: np.ndarray) -> dict[str, float | int | None]:
+    a = np.abs(np.asarray(err, np.float64))
+    if a.size == 0:
+        return {"n": 0, "mean_abs": None, "median_abs": None, "p90_abs": None}
+    return {"n": int(a.size), "mean_abs": float(a.mean()), "median_abs": float(np.median(a)), "p90_abs": float(np.quantile(a, 0.9))}
+
+
+def target_rows(data: OfflineData, column: str) -> np.ndarray:
+    """Rows the camera calls a contact whose ``column`` is labelled (finite)."""
+    if not data.targets or column not in data.targets:
+        return np.empty(0, np.int64)
+    y = data.targets[column]
+    return np.nonzero((data.y == 1) & np.isfinite(y))[0]
+
+
+def grid(cfg: RegressionConfig) -> list[Knobs]:
+    return [
+        Knobs(n_estimators=n, max_depth=d, learning_rate=lr)
+        for n, d, lr in itertools.product(cfg.n_estimators, cfg.max_depth, cfg.learning_rate)
+    ]
+
+
+def out_of_fold(library: str, knobs: Knobs, X: np.ndarray, y: np.ndarray, groups: np.ndarray, cfg: RegressionConfig, seed: int, n_threads: int) -> np.ndarray:
+    """Each row's prediction from a regressor that did not see its placement."""
+    from sklearn.model_selection import GroupKFold, LeaveOneGroupOut
+
+    n_groups = len(np.unique(groups))
+    splitter = LeaveOneGroupOut() if cfg.group_folds == 0 or cfg.group_folds >= n_groups else GroupKFold(n_splits=cfg.group_folds)
+    pred = np.full(len(y), np.nan)
+    for tr, te in splitter.split(X, y, groups):
+        pred[te] = Regressor(library, knobs, seed=seed, n_threads=n_threads).fit(X[tr], y[tr]).predict(X[te])
+    return pred
+
+
+def fit_target(library: str, name: str, data: OfflineData, cfg: RegressionConfig, seed: int, n_threads: int) -> FittedTarget | None:
+    """Search, fit and export the ``name`` regressor; None when the data has no such label
+    or its contact samples come from fewer than two placements."""
+    column, unit = TARGETS[name]
+    rows = target_rows(data, column)
+    if rows.size < 10 or len(np.unique(data.groups[rows])) < 2:
+        return None
+    X, y, groups = data.X[rows], data.targets[column][rows], data.groups[rows]  # type: ignore[index]
+    sub = sample_rows(len(y), cfg.max_rows, seed)
+    search = []
+    t0 = time.perf_counter()
+    for knobs in grid(cfg):
+        pred = out_of_fold(library, knobs, X[sub], y[sub], groups[sub], cfg, seed, n_threads)
+        search.append({"params": knobs.to_dict(), "label": knobs.label(), "out_of_fold": error_stats(pred - y[sub])})
+    search_s = time.perf_counter() - t0
+    best = min(search, key=lambda r: r["out_of_fold"][cfg.select_by])
+    knobs = Knobs.from_dict(best["params"])
+    t0 = time.perf_counter()
+    reg = Regressor(library, knobs, seed=seed, n_threads=n_threads).fit(X, y)
+    fit_s = time.perf_counter() - t0
+    model = reg.to_onnx(name)
+    max_diff = check_parity(library, name, reg.predict(X), onnx_values(model, X, name))
+    info = {
+        "output": name,
+        "label": column,
+        "unit": unit,
+        "trained_on": "offline samples the camera labels a contact, with a finite label",
+        "n_train": int(len(y)),
+        "params": best["params"],
+        "native_params": reg.native_params(X.shape[1]),
+        "fit_time_s": fit_s,
+        "onnx_max_abs_diff": max_diff,
+        "onnx_parity_atol": PARITY_ATOL,
+        "cv": {
+            "folds": "leave one placement out" if cfg.group_folds == 0 else f"GroupKFold({cfg.group_folds}) over placements",
+            "rows": int(len(sub)),
+            "select_by": cfg.select_by,
+            "search_time_s": search_s,
+            "chosen": best["out_of_fold"],
+            "grid": search,
+        },
+    }
+    return FittedTarget(name, model, info)
+
+
+def fit_targets(library: str, data: OfflineData, cfg: RegressionConfig, seed: int, n_threads: int) -> list[FittedTarget]:
+    """Every target the dataset labels (location, and force where it has a force label)."""
+    if not cfg.enabled:
+        return []
+    force_label = data.spec.get("force_label")
+    out = []
+    for name in TARGETS:
+        if name == "force" and not force_label:
+            continue
+        fitted = fit_target(library, name, data, cfg, seed, n_threads)
+        if fitted is not None:
+            out.append(fitted)
+    return out
