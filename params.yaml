@@ -315,6 +315,10 @@ evaluate:
   intervals:
     n_resamples: 2000
     seed: 0
+  location:
+    cm_length_mm: 35.0
+    force_min_n: 0.2
+    bin_mm: 2.5
   sample_threshold: 0.5
   roc_points: 200
 runner:

@@ -22,5 +22,11 @@ events:
 intervals:
   n_resamples: 2000
   seed: 0
+# contact location and force (evaluation/location.py): errors in % of the CM's
+# length; force errors on true contacts above force_min_n; the figure's bins
+location:
+  cm_length_mm: 35.0
+  force_min_n: 0.2
+  bin_mm: 2.5
 sample_threshold: 0.5
 roc_points: 200

@@ -244,6 +244,20 @@ class ModelArtifact:
         return self.predict(table[self.feature_columns].to_numpy(dtype=np.float32))
 
     @property
+    def targets(self) -> list[str]:
+        """The regressors' outputs in model.onnx ("location" mm, "force" N), as metadata lists them."""
+        return [str(k) for k in (self.meta.targets or {})]
+
+    def values(self, table: pd.DataFrame) -> dict[str, np.ndarray]:
+        """Each regressor's output (float64, (N,)) per row of a table holding the feature columns."""
+        if not self.targets:
+            return {}
+        x = table[self.feature_columns].to_numpy(dtype=np.float32)
+        sess = session(self.onnx_bytes, self.n_threads, str(self.onnx_path or self.location or self.uri))
+        out = sess.run(self.targets, {sess.get_inputs()[0].name: np.ascontiguousarray(x)})
+        return {name: np.asarray(v, dtype=np.float64).reshape(len(x), -1)[:, 0] for name, v in zip(self.targets, out, strict=True)}
+
+    @property
     def name(self) -> str:
         """How messages name the model: its URI, and its registry version if it has one."""
         return self.uri + (f" version {self.version}" if self.version else "")

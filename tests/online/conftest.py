@@ -83,6 +83,45 @@ def tiny_model(tmp_path_factory: pytest.TempPathFactory) -> TinyModel:
     return TinyModel(clf, folder, onnx_bytes, channels, SPEC)
 
 
+@dataclass
+class LocatedModel:
+    """The tiny classifier with location and force regressors in its model.onnx,
+    as the train stage ships them (learners.regressor.merge_outputs)."""
+
+    tiny: TinyModel
+    folder: Path
+    onnx_bytes: bytes
+
+    def batch_values(self, wavelengths: np.ndarray, output: str) -> np.ndarray:
+        from contactguard.learners.regressor import onnx_values
+
+        x = make_transform(self.tiny.spec, self.tiny.channel_names)(wavelengths)
+        return onnx_values(self.onnx_bytes, x, output)
+
+
+@pytest.fixture(scope="session")
+def located_model(tiny_model: TinyModel, tmp_path_factory: pytest.TempPathFactory) -> LocatedModel:
+    import onnx
+
+    from contactguard.learners.base import Knobs
+    from contactguard.learners.regressor import Regressor, merge_outputs
+
+    sessions = [session(seed=k, duration_s=10.0) for k in range(3)]
+    transform = make_transform(SPEC, tiny_model.channel_names)
+    x = np.concatenate([transform(s.fbg[tiny_model.channel_names].to_numpy()) for s in sessions]).astype(np.float32)
+    # targets that vary with the features, so every tree has something to split
+    z = (x[:, 0] - x[:, 0].mean()) / x[:, 0].std()
+    knobs = Knobs(n_estimators=40, max_depth=3, learning_rate=0.3)
+    loc = Regressor("sklearn_gbm", knobs).fit(x, 20.0 + 8.0 * np.tanh(z)).to_onnx("location")
+    force = Regressor("sklearn_gbm", knobs).fit(x, 0.5 + 0.4 * np.tanh(z)).to_onnx("force")
+    merged = merge_outputs(onnx.load_from_string(tiny_model.onnx_bytes), {"location": loc, "force": force}).SerializeToString()
+    targets = {"location": {"unit": "mm", "label": "label_s_mm"}, "force": {"unit": "N", "label": "gt_force_n"}}
+    folder = write_model_folder(
+        tmp_path_factory.mktemp("models") / "sklearn_gbm", tiny_model.clf, merged, tiny_model.channel_names, SPEC, targets=targets
+    )
+    return LocatedModel(tiny_model, folder, merged)
+
+
 @pytest.fixture(scope="session")
 def registry(tiny_model: TinyModel, tmp_path_factory: pytest.TempPathFactory) -> str:
     """A sqlite registry holding the tiny model as version 1, alias champion."""

@@ -20,7 +20,7 @@ from contactguard.artifact import load as load_model
 from contactguard.online.osc import OscOut
 from contactguard.online.runner import Runner, build_detector, replay_trace
 from contactguard.online.sources import OscSource, ReplaySource, UdpSource
-from online.conftest import TinyModel, session
+from online.conftest import LocatedModel, TinyModel, session
 
 PREFIX = "/contactguard"
 
@@ -104,6 +104,35 @@ def test_replay_gives_the_probabilities_and_states_of_batch_prediction(tiny_mode
     # when the stream ends the sensor is reported lost: the silence after is not "safe"
     assert _wait_for(lambda: receiver.values("sensor")[-1:] == [0], 2.0)
     assert receiver.values("sensor")[-2:] == [1, 0]
+
+
+def test_replay_sends_location_and_force_of_batch_prediction_while_in_collision(located_model: LocatedModel, receiver: Receiver) -> None:
+    """While the state is collision, every sample's /location and /force are the
+    regressors' batch predictions on the same samples (|delta| <= 1e-6); none
+    is sent while it is not."""
+    s = session(seed=21)
+    model = load_model(str(located_model.folder))
+    cfg = _cfg()
+    detector, notes = build_detector(model, cfg)
+    assert any(n.startswith("regressor location: numba-nodes") for n in notes), notes
+    runner = Runner(detector, ReplaySource(s, speed=20), OscOut("127.0.0.1", receiver.port), cfg, trace=True)
+    assert runner.run(duration_s=20).ended == "end of stream"
+    runner.out.close()
+    t, p, state = runner.trace_arrays()
+    raw = ingest_filled(s.fbg, located_model.tiny.channel_names)
+    on = state == 1
+    assert 0 < on.sum() < len(on)
+    batch_loc = located_model.batch_values(raw, "location")
+    batch_force = located_model.batch_values(raw, "force")
+    assert np.ptp(batch_loc[on]) > 1.0  # the values do vary over the contact
+    assert _wait_for(lambda: len(receiver.values("location")) == on.sum() and len(receiver.values("force")) == on.sum(), 3.0)
+    got_loc = np.asarray(receiver.values("location"))
+    got_force = np.asarray(receiver.values("force"))
+    assert np.abs(got_loc - batch_loc[on]).max() <= 1e-6
+    assert np.abs(got_force - batch_force[on]).max() <= 1e-6
+    # the detector's own value (the trace) is NaN while the state is off
+    loc = np.asarray(runner.trace_location)
+    assert np.isnan(loc[~on]).all() and np.abs(loc[on] - batch_loc[on]).max() <= 1e-6
 
 
 def _start(runner: Runner, duration_s: float = 10.0) -> threading.Thread:

@@ -46,8 +46,20 @@ class EventsConfig(Section):
     match_tolerance_s: float = Field(default=0.5, ge=0)
 
 
+class LocationConfig(Section):
+    """The contact location and force figures (evaluation.location)."""
+
+    # the CM's length: location errors are also given in % of it
+    cm_length_mm: float = Field(default=35.0, gt=0)
+    # force errors count true contacts above this force (N)
+    force_min_n: float = Field(default=0.2, ge=0)
+    # the error-by-arc-length figure's bins (mm)
+    bin_mm: float = Field(default=2.5, gt=0)
+
+
 class EvaluateConfig(Section):
     gates: GatesConfig = GatesConfig()
+    location: LocationConfig = LocationConfig()
     events: EventsConfig = EventsConfig()
     intervals: IntervalsConfig = IntervalsConfig()
     # the winner is the best cross-validated score among the libraries whose

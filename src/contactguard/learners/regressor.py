@@ -160,7 +160,8 @@ def onnx_values(model: Any, X: np.ndarray, output: str) -> np.ndarray:
     """The ``output`` column (n,) of an ONNX model for features ``X``."""
     from contactguard.artifact import session
 
-    out = session(model).run([output], {INPUT: np.ascontiguousarray(X, dtype=np.float32)})[0]
+    sess = session(model)
+    out = sess.run([output], {sess.get_inputs()[0].name: np.ascontiguousarray(X, dtype=np.float32)})[0]
     return np.asarray(out, dtype=np.float64).reshape(len(X), -1)[:, 0]
 
 
@@ -185,13 +186,15 @@ def merge_outputs(classifier: Any, regressors: dict[str, Any]) -> Any:
     merged = onnx.ModelProto()
     merged.CopyFrom(classifier)
     g = merged.graph
+    graph_input = g.input[0].name  # "input" as the learners export it
     opsets = {o.domain: o.version for o in merged.opset_import}
     for out_name, reg in regressors.items():
         rg = reg.graph
-        keep = {INPUT, out_name}
 
-        def rename(name: str, keep: set[str] = keep, prefix: str = out_name) -> str:
-            return name if name in keep or not name else f"{prefix}__{name}"
+        def rename(name: str, prefix: str = out_name, source: str = rg.input[0].name) -> str:
+            if name == source:
+                return graph_input
+            return name if name == prefix or not name else f"{prefix}__{name}"
 
         for init in rg.initializer:
             new = g.initializer.add()

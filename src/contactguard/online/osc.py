@@ -24,6 +24,11 @@ def _unit_interval(p: float) -> float:
     return 1.0 if p > 1.0 else p
 
 
+def _finite(v: float) -> float:
+    """Never NaN or infinite on the wire (0.0 instead)."""
+    return v if v == v and abs(v) != float("inf") else 0.0
+
+
 def _int31(n: int) -> int:
     """A counter wraps within a positive int32."""
     return n & 0x7FFFFFFF
@@ -47,6 +52,13 @@ MESSAGES: tuple[OscMessage, ...] = (
         "on change and every status_repeat_s",
     ),
     OscMessage("heartbeat", "i", "a counter, heartbeat_hz times a second", _int31),
+    OscMessage(
+        "location", "f",
+        "while the state is collision, every sample: the contact's arc length from the CM's base, mm "
+        "(a model with a location regressor)",
+        _finite,
+    ),
+    OscMessage("force", "f", "while the state is collision, every sample: the contact force, N (a model with a force regressor)", _finite),
 )
 BY_NAME = {m.name: m for m in MESSAGES}
 

@@ -25,6 +25,7 @@ exercised); figures are in docs/online.md and benchmarks/bench_runner.py.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -157,6 +158,43 @@ def parse_forest(onnx_bytes: bytes) -> Forest:
     if len(base_values) != 1:
         raise Unavailable(f"{len(base_values)} base values")
 
+    return dataclasses.replace(_forest(a, g), base=float(base_values[0]), logistic=True)
+
+
+def parse_regressor(onnx_bytes: bytes, output: str) -> Forest:
+    """The ``TreeEnsembleRegressor`` whose single target is the graph output
+    ``output`` (through Identity nodes), as ``learners.regressor`` exports and
+    merges it; raises :class:`Unavailable` for anything else."""
+    import onnx
+    from onnx import helper
+
+    model = onnx.load_from_string(onnx_bytes)
+    g = model.graph
+    source = _source_of(g, output, "TreeEnsembleRegressor")
+    node = next((n for n in g.node if n.op_type == "TreeEnsembleRegressor" and source in n.output), None)
+    if node is None:
+        raise Unavailable(f"output {output!r} is not a TreeEnsembleRegressor's passed through unchanged")
+    if node.input[0] != g.input[0].name:
+        raise Unavailable("the regressor does not read the graph input directly")
+    a = {attr.name: helper.get_attribute_value(attr) for attr in node.attribute}
+    if "nodes_values_as_tensor" in a or "nodes_modes" not in a or int(a.get("n_targets", 1)) != 1:
+        raise Unavailable("not a single-target regressor with float thresholds")
+    post = a.get("post_transform", b"NONE")
+    post = post.decode() if isinstance(post, bytes) else str(post)
+    agg = a.get("aggregate_function", b"SUM")
+    agg = agg.decode() if isinstance(agg, bytes) else str(agg)
+    if post != "NONE" or agg != "SUM":
+        raise Unavailable(f"post_transform {post}, aggregate {agg} not reproduced")
+    base_values = list(a.get("base_values", [0.0]))
+    if len(base_values) != 1:
+        raise Unavailable(f"{len(base_values)} base values")
+    a["class_treeids"], a["class_nodeids"], a["class_weights"] = a["target_treeids"], a["target_nodeids"], a["target_weights"]
+    forest = _forest(a, g)
+    return dataclasses.replace(forest, base=float(base_values[0]), logistic=False)
+
+
+def _forest(a: dict, g) -> Forest:  # noqa: ANN001 (onnx GraphProto)
+    """The node arrays of a tree ensemble's attributes ``a`` (leaf weights in ``class_*``)."""
     tid = np.asarray(a["nodes_treeids"], dtype=np.int64)
     nid = np.asarray(a["nodes_nodeids"], dtype=np.int64)
     modes = [m.decode() if isinstance(m, bytes) else str(m) for m in a["nodes_modes"]]
@@ -191,10 +229,10 @@ def parse_forest(onnx_bytes: bytes) -> Forest:
     roots = np.asarray([index[(t, 0)] for t in range(n_trees)], dtype=np.int32)
     shape = g.input[0].type.tensor_type.shape.dim
     n_features = shape[1].dim_value if len(shape) == 2 and shape[1].dim_value else int(feat.max()) + 1
-    return Forest(nodes, value, roots, _depth(nodes, roots), float(base_values[0]), True, n_features)
+    return Forest(nodes, value, roots, _depth(nodes, roots), 0.0, False, n_features)
 
 
-def _source_of(g, name: str) -> str | None:  # noqa: ANN001 (onnx GraphProto)
+def _source_of(g, name: str, op: str = "TreeEnsembleClassifier") -> str | None:  # noqa: ANN001 (onnx GraphProto)
     """The tensor ``name`` is a copy of: followed back through Identity nodes
     and multiplications by a constant 1 (as onnxmltools writes LightGBM's
     probabilities); None if anything else computes it."""
@@ -215,7 +253,7 @@ def _source_of(g, name: str) -> str | None:  # noqa: ANN001 (onnx GraphProto)
         elif n.op_type == "Mul" and len(n.input) == 2 and (n.input[0] in ones) != (n.input[1] in ones):
             name = n.input[1] if n.input[0] in ones else n.input[0]
         else:
-            return name if n.op_type == "TreeEnsembleClassifier" else None
+            return name if n.op_type == op else None
     return None
 
 
@@ -316,6 +354,79 @@ def _walk_nodes(feature, threshold, child, value, roots, base, x):  # noqa: ANN0
             f = feature[i]
         s += value[i]
     return _logistic32(s + base)
+
+
+@njit(cache=True, nogil=True)
+def _walk_nodes_raw(feature, threshold, child, value, roots, base, x):  # noqa: ANN001, ANN202 (numba types)
+    """:func:`_walk_nodes`'s sum of leaves plus base, without the logistic (a regressor)."""
+    s = np.float32(0.0)
+    for t in range(roots.shape[0]):
+        i = roots[t]
+        f = feature[i]
+        while f >= 0:
+            i = child[i, 0] if x[f] <= threshold[i] else child[i, 1]
+            f = feature[i]
+        s += value[i]
+    return s + base
+
+
+class RegressorWalk:
+    """A regressor output of the model (``parse_regressor``) walked node by node by
+    numba on the classifier predictor's input buffer ``x`` (the same features)."""
+
+    name = "numba-nodes"
+
+    def __init__(self, forest: Forest, x: np.ndarray) -> None:
+        nodes = forest.nodes
+        self._feature = np.ascontiguousarray(nodes["feature"], dtype=np.int32)
+        self._threshold = np.ascontiguousarray(nodes["threshold"], dtype=np.float32)
+        self._child = np.ascontiguousarray(np.stack([nodes["true_child"], nodes["false_child"]], axis=1), dtype=np.int32)
+        self._value = np.ascontiguousarray(forest.value, dtype=np.float32)
+        self._roots = np.ascontiguousarray(forest.roots, dtype=np.int32)
+        self._base = np.float32(forest.base)
+        self.x = x
+        self.predict()  # compile (or load numba's cache) now
+
+    def predict(self) -> float:
+        return float(_walk_nodes_raw(self._feature, self._threshold, self._child, self._value, self._roots, self._base, self.x))
+
+
+class OrtOutput:
+    """One output of the model by ONNX Runtime on the buffer ``x`` (the fallback)."""
+
+    name = "onnxruntime"
+
+    def __init__(self, onnx_bytes: bytes, output: str, x: np.ndarray) -> None:
+        self.session = session(onnx_bytes)
+        self._in = self.session.get_inputs()[0].name
+        self._names = [output]
+        self.x = x
+
+    def predict(self) -> float:
+        return float(self.session.run(self._names, {self._in: self.x.reshape(1, -1)})[0].reshape(-1)[0])
+
+
+def select_regressor(onnx_bytes: bytes, output: str, x: np.ndarray) -> tuple[RegressorWalk | OrtOutput, str]:
+    """The numba walk of ``output`` when it reproduces ONNX Runtime on probe inputs
+    (within 1e-6 of the value's magnitude, float32 rounding), else ONNX Runtime;
+    and a note saying which."""
+    ref = OrtOutput(onnx_bytes, output, x)
+    try:
+        forest = parse_regressor(onnx_bytes, output)
+        walk = RegressorWalk(forest, x)
+    except Unavailable as why:
+        return ref, f"{output}: onnxruntime ({why})"
+    rows = probe_inputs(forest)
+    saved = x.copy()
+    worst = 0.0
+    for row in rows:
+        x[:] = row
+        a, b = walk.predict(), ref.predict()
+        worst = max(worst, abs(a - b) / max(1.0, abs(b)))
+    x[:] = saved
+    if worst > MATCH_TOLERANCE:
+        return ref, f"{output}: onnxruntime (the numba walk differs by {worst:.2g} relative)"
+    return walk, f"{output}: numba-nodes ({len(forest.roots)} trees, depth {forest.depth}; matches onnxruntime within {worst:.1g} relative)"
 
 
 class NumbaCompleteForestPredictor:

@@ -106,6 +106,32 @@ class Detector:
         self._features = self._row.view()
         self._features.flags.writeable = False
         self.state = False
+        # where and how hard (the model's regressors, on the same input buffer):
+        # computed only while the state is collision, NaN otherwise
+        self.location = float("nan")
+        self.force = float("nan")
+        self._location = self._force = None
+        self.regressor_notes: list[str] = []
+        if model.targets:
+            from contactguard.online.predictor import select_regressor
+
+            for name in model.targets:
+                walk, note = select_regressor(model.onnx_bytes, name, self._x)
+                self.regressor_notes.append(note)
+                if name == "location":
+                    self._location = walk.predict
+                elif name == "force":
+                    self._force = walk.predict
+
+    def _where(self) -> None:
+        # (after the predictor's input holds this sample's features)
+        if self.state:
+            if self._location is not None:
+                self.location = self._location()
+            if self._force is not None:
+                self.force = self._force()
+        else:
+            self.location = self.force = float("nan")
 
     def admit(self, values: np.ndarray, t_ns: int, clock_ns: int) -> int:
         """Check one sample (``values`` shape (C,), nm, at device time ``t_ns``;
@@ -128,11 +154,16 @@ class Detector:
         after :meth:`admit`) at device time ``t_ns``; updates :attr:`state` and
         :attr:`features`. The temporal window runs on device time, as align's;
         the hysteresis's hold times on ``clock_ns`` (the runner's monotonic
-        clock), or on ``t_ns`` when None (a recording, as evaluation)."""
+        clock), or on ``t_ns`` when None (a recording, as evaluation). While
+        the state is collision, :attr:`location` (mm from the base) and
+        :attr:`force` (N) hold the model's regressors' values (NaN otherwise,
+        or without such a regressor)."""
         if self._update is not None:
             self._update(values, t_ns)  # features, window and the predictor's input
             p = self._predict()
             self.state = self._hyst.step(p, t_ns if clock_ns is None else clock_ns)
+            if self._location is not None:
+                self._where()
             return p
         self._transform(values)
         if self._window is not None:
@@ -140,6 +171,8 @@ class Detector:
         self._x[:] = self._row
         p = self._predict()
         self.state = self._hyst.step(p, t_ns if clock_ns is None else clock_ns)
+        if self._location is not None:
+            self._where()
         return p
 
     @property
@@ -157,6 +190,7 @@ class Detector:
             self._kernel.reset()
         self._row[:] = 0.0
         self.state = False
+        self.location = self.force = float("nan")
         self._last_t = None
         if not keep_held:
             self.guard.reset()
@@ -184,6 +218,7 @@ def build_detector(model: ModelArtifact, cfg: RunnerConfig, fill_nan_max_samples
         notes.append(f"plausibility: the training data's wavelength range +- {cfg.plausibility.margin_nm:g} nm per channel")
     notes.append(f"lost peaks held for up to {fill_nan_max_samples} samples (source.fill_nan_max_samples)")
     detector = Detector(model, selection.predictor, thresholds, guard, int(cfg.stream.max_clock_jump_s * 1e9))
+    notes += [f"regressor {n}" for n in detector.regressor_notes]
     return detector, notes
 
 
@@ -253,6 +288,7 @@ class Runner:
         self.trace_t: list[int] = []
         self.trace_p: list[float] = []
         self.trace_state: list[int] = []
+        self.trace_location: list[float] = []  # mm while the state is on, NaN otherwise
         self.timing = timing
         self.step_ns: list[int] = []
         self.on_update = on_update
@@ -293,6 +329,10 @@ class Runner:
         admit, step, sample = det.admit, det.step, det.sample
         live = getattr(src, "live", True)
         send_p, send_state, send_sensor, send_hb = (out.sender(m) for m in ("probability", "state", "sensor", "heartbeat"))
+        # while the state is collision: where (mm from the base) and, with a force model, how hard (N)
+        send_loc = out.sender("location") if det._location is not None else None
+        send_force = out.sender("force") if det._force is not None else None
+        tl: list[float] = self.trace_location
         trace, timing, on_update = self.trace, self.timing, self.on_update
         tt, tp, ts, step_ns = self.trace_t, self.trace_p, self.trace_state, self.step_ns
         timeout_ns, hb_ns, status_ns, fault_after = self.timeout_ns, self.heartbeat_ns, self.status_ns, self.fault_after
@@ -379,10 +419,15 @@ class Runner:
                         state = s
                         send_state(s)
                         stats.state_changes += 1
+                    if s and send_loc is not None:
+                        send_loc(det.location)
+                        if send_force is not None:
+                            send_force(det.force)
                     if trace:
                         tt.append(t_ns)
                         tp.append(p)
                         ts.append(s)
+                        tl.append(det.location)
                     if on_update is not None:
                         on_update(p, bool(s), True)
                     n += 1

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pandas as pd
 
 from contactguard import artifact, paths
@@ -13,6 +14,8 @@ from contactguard.config import load_params
 from contactguard.errors import DatasetError
 from contactguard.evaluation import plots
 from contactguard.evaluation.evaluate import check_unseen, evaluate_model, label_quality
+from contactguard.evaluation.location import error_by_arc_length, evaluate_targets
+from contactguard.evaluation.location import figure as location_figure
 from contactguard.evaluation.publish import decide, numeric_metrics, register_results
 from contactguard.evaluation.report import LibraryResult, metrics_document, model_card, promotion_document
 from contactguard.evaluation.selection import choose_winner, cv_gate_failures, gate_failures, read_cv_score
@@ -57,6 +60,14 @@ def main() -> None:
         if not eligible:
             print("no library passes the gates out of fold; the winner is the best cross-validated score")
     labels = label_quality(unseen, cfg)
+    # where and how hard (the regressors inside each model.onnx)
+    ordered = unseen.sort_values(["session_id", "t_ns"], kind="stable").reset_index(drop=True)
+    located = {}
+    for r in results:
+        values = models[r.library].values(ordered)
+        if values:
+            r.evaluation.metrics["location"] = evaluate_targets(ordered, values, cfg)
+            located[r.library] = values
 
     evals = [r.evaluation for r in results]
     curves = {ev.library: plots.roc_points(ev, cfg.roc_points) for ev in evals}
@@ -67,6 +78,15 @@ def main() -> None:
         plots.roc(evals, curves, fig_dir / "roc.png")
         plots.confusion(evals, cfg.sample_threshold, fig_dir / "confusion.png")
         plots.per_kind(evals, fig_dir / "per_kind.png")
+        for r in results:
+            if "location" in located.get(r.library, {}):
+                s_mm = located[r.library]["location"]
+                by_s = error_by_arc_length(ordered, s_mm, cfg.location.bin_mm, cfg.location.cm_length_mm)
+                r.evaluation.metrics["location"]["error_by_arc_length"] = {
+                    f"{b['s_lo_mm']:g}-{b['s_hi_mm']:g}mm": b for b in by_s
+                }
+                decision = np.concatenate([tr.decision for tr in r.evaluation.traces])
+                location_figure(r.library, ordered, s_mm, decision, by_s, fig_dir / f"location_{r.library}.png", cfg.location.cm_length_mm)
     with atomic_path(paths.ROC) as roc_dir:
         roc_dir.mkdir(parents=True)
         for lib, pts in curves.items():
