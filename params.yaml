@@ -251,15 +251,14 @@ model:
   regression:
     enabled: true
     n_estimators:
-    - 200
+    - 150
     max_depth:
     - 3
     - 5
     learning_rate:
-    - 0.1
-    - 0.3
-    max_rows: 6000
-    group_folds: 4
+    - 0.2
+    max_rows: 4000
+    group_folds: 3
     select_by: mean_abs
 tune:
   backend: local
@@ -367,3 +366,4 @@ runner:
     pulse_low_hz: 2.0
     pulse_high_hz: 10.0
     gain: 0.3
+    pan_length_mm: 35.0

@@ -24,11 +24,12 @@ threshold_max_false_alarms_per_min: 0.5
 # library, fitted on the offline contact samples and shipped inside model.onnx
 # (training/regression.py). A small grid, chosen by grouped CV (GroupKFold over
 # placements) on at most max_rows contact rows, by the out-of-fold mean |error|.
+# Small, for the 10-minute `dvc repro`: sklearn's GBM fits these one core each.
 regression:
   enabled: true
-  n_estimators: [200]
+  n_estimators: [150]
   max_depth: [3, 5]
-  learning_rate: [0.1, 0.3]
-  max_rows: 6000
-  group_folds: 4
+  learning_rate: [0.2]
+  max_rows: 4000
+  group_folds: 3
   select_by: mean_abs

@@ -42,3 +42,4 @@ sound:
   pulse_low_hz: 2.0
   pulse_high_hz: 10.0
   gain: 0.3
+  pan_length_mm: 35.0   # a model with a location regressor: the alarm pans from the base (left) to the tip (right)

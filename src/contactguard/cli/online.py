@@ -197,7 +197,8 @@ def register(app: typer.Typer) -> None:
         trace = replay_trace(detector, rec)
         audio = render_trace(trace, cfg.sound, cfg.sensor_timeout_s)
         write_wav(audio, cfg.sound.sample_rate_hz, out)
-        typer.echo(f"wrote {out} ({len(audio) / cfg.sound.sample_rate_hz:.1f} s, {int(trace.state.sum())} samples in collision)")
+        where = ", stereo: the alarm's position is the contact's location" if audio.ndim == 2 else ""
+        typer.echo(f"wrote {out} ({len(audio) / cfg.sound.sample_rate_hz:.1f} s, {int(trace.state.sum())} samples in collision{where})")
 
     @app.command("demo")
     def demo(

@@ -386,8 +386,59 @@ def model_card(
             f"{_f(lq.get('missed_share'), '.1%')} of true contacts.",
             "",
         ]
+    lines += _location_section(result, results)
     lines += ["## Known limits", "", *(f"- {x}" for x in known_limits(result, cfg, label_quality)), ""]
     return "\n".join(lines)
+
+
+def _loc_cell(block: dict[str, Any] | None, key: str, fmt: str = ".2f") -> str:
+    if not block or key not in block:
+        return "n/a"
+    ci = block.get(key + "_ci95")
+    return f"{block[key]:{fmt}}" + (f" [{ci[0]:{fmt}}, {ci[1]:{fmt}}]" if ci else "")
+
+
+def _location_section(result: LibraryResult, results: list[LibraryResult]) -> list[str]:
+    """Where and how hard: the regressors in model.onnx (evaluation.location)."""
+    loc = result.evaluation.metrics.get("location")
+    if not loc:
+        return []
+    targets = result.metadata.get("targets") or {}
+    lines = [
+        "## Contact location and force",
+        "",
+        "The same model.onnx computes the contact's arc length from the base (`location`, mm; trained on the "
+        "vision labels of the offline contact samples) and, where the recordings label it, the contact force "
+        "(`force`, N); the runner sends both while the state is collision. Chosen by grouped CV: "
+        + "; ".join(
+            f"{name} `{t.get('params', {}).get('n_estimators')}` trees of depth `{t.get('params', {}).get('max_depth')}`, "
+            f"out-of-fold median |error| {_f((t.get('cv') or {}).get('chosen', {}).get('median_abs'), '.2f')} {t.get('unit')}"
+            for name, t in targets.items()
+        )
+        + ". On the unseen sessions (95 % intervals over contact events in brackets; goals: median 0.7 mm, p90 2 mm, force 10 %):",
+        "",
+    ]
+    rows = []
+    for kind, block in {"all": (loc.get("ground_truth") or {}).get("overall"), **((loc.get("ground_truth") or {}).get("by_kind") or {})}.items():
+        vision = (loc.get("vision") or {}).get("overall" if kind == "all" else "by_kind", {})
+        vision = vision if kind == "all" else vision.get(kind)
+        force = (loc.get("force") or {}).get("overall" if kind == "all" else "by_kind", {})
+        force = force if kind == "all" else force.get(kind)
+        rows.append([
+            kind,
+            _loc_cell(block, "median_abs_mm"), _loc_cell(block, "p90_abs_mm"), _loc_cell(block, "median_abs_pct", ".1f"),
+            _loc_cell(vision, "median_abs_mm"),
+            _loc_cell(force, "median_abs_n"), _loc_cell((force or {}).get("relative"), "median_abs_pct", ".0f"),
+        ])
+    lines += _table(
+        ["kind", "location median (mm)", "p90 (mm)", "median (% of CM)", "vs vision: median (mm)", "force median (N)", "force median (%)"],
+        rows,
+    )
+    lines += ["", "Every library, against ground truth (all kinds): " + "; ".join(
+        f"{r.library} {_loc_cell(((r.evaluation.metrics.get('location') or {}).get('ground_truth') or {}).get('overall'), 'median_abs_mm')} mm"
+        for r in results
+    ) + ". Error by true arc length: `reports/figures/evaluate/location_<library>.png`.", ""]
+    return lines
 
 
 def _reference(block: dict[str, Any]) -> str:

@@ -103,6 +103,9 @@ class SoundConfig(Section):
     pulse_low_hz: float = Field(default=2.0, gt=0)
     pulse_high_hz: float = Field(default=10.0, gt=0)
     gain: float = Field(default=0.3, gt=0, le=1)
+    # a model with a location regressor: the alarm's stereo position runs from
+    # the left (the CM's base) to the right (this arc length, the tip)
+    pan_length_mm: float = Field(default=35.0, gt=0)
 
 
 class RunnerConfig(Section):

@@ -123,6 +123,15 @@ class Detector:
                 elif name == "force":
                     self._force = walk.predict
 
+    @property
+    def has_force(self) -> bool:
+        return self._force is not None
+
+    @property
+    def has_location(self) -> bool:
+        """The model carries a location regressor (the runner sends /location)."""
+        return self._location is not None
+
     def _where(self) -> None:
         # (after the predictor's input holds this sample's features)
         if self.state:
@@ -330,8 +339,8 @@ class Runner:
         live = getattr(src, "live", True)
         send_p, send_state, send_sensor, send_hb = (out.sender(m) for m in ("probability", "state", "sensor", "heartbeat"))
         # while the state is collision: where (mm from the base) and, with a force model, how hard (N)
-        send_loc = out.sender("location") if det._location is not None else None
-        send_force = out.sender("force") if det._force is not None else None
+        send_loc = out.sender("location") if det.has_location else None
+        send_force = out.sender("force") if det.has_force else None
         tl: list[float] = self.trace_location
         trace, timing, on_update = self.trace, self.timing, self.on_update
         tt, tp, ts, step_ns = self.trace_t, self.trace_p, self.trace_state, self.step_ns
@@ -468,13 +477,16 @@ def replay_trace(detector: Detector, session: Any) -> Any:
     t: list[int] = []
     p: list[float] = []
     s: list[int] = []
+    loc: list[float] = []
     while (r := src.receive(0.0)) >= 0:
         if r and detector.admit(src.values, src.t_ns, src.t_ns) <= 0:
             p.append(detector.step(detector.sample, src.t_ns))
             t.append(src.t_ns)
             s.append(int(detector.state))
+            loc.append(detector.location)
     all_t = session.fbg["t_ns"].to_numpy(dtype=np.int64)
     return Trace(
         np.asarray(t, dtype=np.int64), np.asarray(p), np.asarray(s, dtype=np.int8),
         int(all_t[0]) if len(all_t) else 0, int(all_t[-1]) if len(all_t) else 0,
+        np.asarray(loc) if detector.has_location else None,
     )

@@ -11,7 +11,11 @@ What it sounds like (``runner.sound``):
   (1175/1568 Hz, odd harmonics, alternating 4 times a second);
 - sensor lost (``/sensor 0``) or faulty (``/sensor 2``), anything but ok: a
   low buzz (196 Hz square) in two short bursts each second, in place of
-  everything else, so a fault is never silence and never "all clear".
+  everything else, so a fault is never silence and never "all clear";
+- where (a model with a location regressor): while the state is on, the
+  alarm moves across the stereo field with the contact's arc length, at the
+  left for the base and at the right for the tip (``pan_length_mm``), by an
+  equal-power pan; everything else stays in the centre (:func:`stereo`).
 """
 
 from __future__ import annotations
@@ -93,6 +97,8 @@ class Trace:
     state: np.ndarray  # int8 (n,)
     start_ns: int
     end_ns: int
+    # mm from the base while the state is on, NaN otherwise (None: no location model)
+    location: np.ndarray | None = None
 
 
 def audio_timeline(trace: Trace, sr: int, sensor_timeout_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -113,16 +119,44 @@ def audio_timeline(trace: Trace, sr: int, sensor_timeout_s: float) -> tuple[np.n
 
 
 def render_trace(trace: Trace, cfg: SoundConfig, sensor_timeout_s: float) -> np.ndarray:
+    """Mono (n,), or stereo (n, 2) when the trace carries a location."""
     p, state, ok = audio_timeline(trace, cfg.sample_rate_hz, sensor_timeout_s)
-    return Synth(cfg).render(p, state, ok)
+    mono = Synth(cfg).render(p, state, ok)
+    if trace.location is None:
+        return mono
+    return stereo(mono, location_timeline(trace, cfg.sample_rate_hz, sensor_timeout_s), cfg.pan_length_mm)
+
+
+def location_timeline(trace: Trace, sr: int, sensor_timeout_s: float) -> np.ndarray:
+    """Per audio sample: the location (mm) held from the latest valid sample;
+    NaN while the state is off, the sensor lost, or before the first sample."""
+    n = int((trace.end_ns - trace.start_ns) * sr / 1e9) + 1
+    if trace.location is None or len(trace.t_ns) == 0:
+        return np.full(n, np.nan)
+    ta = trace.start_ns + (np.arange(n) * (1e9 / sr)).astype(np.int64)
+    idx = np.searchsorted(trace.t_ns, ta, side="right") - 1
+    j = np.clip(idx, 0, None)
+    ok = (idx >= 0) & ((ta - trace.t_ns[j]) <= int(sensor_timeout_s * 1e9))
+    return np.where(ok, trace.location[j], np.nan)
+
+
+def stereo(mono: np.ndarray, location_mm: np.ndarray, length_mm: float) -> np.ndarray:
+    """(n, 2) float32: an equal-power pan from the left (the base, 0 mm) to the
+    right (the tip, ``length_mm``); centre where the location is NaN."""
+    pos = np.clip(np.nan_to_num(np.asarray(location_mm, np.float64) / length_mm, nan=0.5), 0.0, 1.0)
+    theta = pos * (np.pi / 2)
+    # centre gets cos(pi/4) on both sides: the same power as a mono signal
+    left, right = np.cos(theta), np.sin(theta)
+    return np.stack([mono * left, mono * right], axis=1).astype(np.float32)
 
 
 def write_wav(samples: np.ndarray, sr: int, path: str | Path) -> Path:
-    """Mono 16-bit PCM, written atomically."""
+    """16-bit PCM, mono for (n,) samples and stereo for (n, 2), written atomically."""
     pcm = (np.clip(samples, -1.0, 1.0) * 32767).astype("<i2")
+    channels = 1 if pcm.ndim == 1 else pcm.shape[1]
     with atomic_path(path) as tmp:
         with wave.open(str(tmp), "wb") as w:
-            w.setnchannels(1)
+            w.setnchannels(channels)
             w.setsampwidth(2)
             w.setframerate(sr)
             w.writeframes(pcm.tobytes())

@@ -1,0 +1,58 @@
+"""The location and force figures on the unseen sessions (evaluation.location)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from contactguard.evaluation.config import EvaluateConfig
+from contactguard.evaluation.location import error_by_arc_length, evaluate_targets
+
+
+def _table() -> pd.DataFrame:
+    rows = []
+    for k, (kind, s_true) in enumerate([("abs", 20.0), ("abs", 30.0), ("hand", 12.0), ("hand", 33.0)]):
+        n = 300
+        contact = np.zeros(n, np.int8)
+        contact[50:120] = 1
+        contact[180:260] = 1
+        rows.append(pd.DataFrame({
+            "session_id": f"s{k}", "material": kind, "t_ns": np.arange(n) * 10_000_000,
+            "gt_contact": contact, "label": np.roll(contact, 3),
+            "gt_s_mm": np.where(contact == 1, s_true, np.nan),
+            "label_s_mm": np.where(np.roll(contact, 3) == 1, s_true + 0.3, np.nan),
+            "gt_force_n": np.where(contact == 1, np.linspace(0.0, 2.0, n), 0.0),
+        }))
+    return pd.concat(rows, ignore_index=True)
+
+
+def test_location_errors_per_kind_against_truth_and_vision_with_intervals() -> None:
+    table = _table()
+    rng = np.random.default_rng(0)
+    # the estimate is off by 0.5 mm on abs and by 3 mm on hands
+    off = np.where(table["material"] == "abs", 0.5, 3.0)
+    location = table["gt_s_mm"].fillna(0.0).to_numpy() + off * rng.choice([-1.0, 1.0], len(table))
+    force = table["gt_force_n"].to_numpy() * 1.1  # 10 % high everywhere
+    out = evaluate_targets(table, {"location": location, "force": force}, EvaluateConfig())
+    gt = out["ground_truth"]
+    assert abs(gt["by_kind"]["abs"]["median_abs_mm"] - 0.5) < 1e-9 and abs(gt["by_kind"]["hand"]["median_abs_mm"] - 3.0) < 1e-9
+    assert abs(gt["by_kind"]["abs"]["median_abs_pct"] - 100 * 0.5 / 35.0) < 1e-9
+    # 4 contact events per kind: the interval resamples events, not samples
+    assert gt["by_kind"]["abs"]["events"] == 4 and gt["overall"]["events"] == 8
+    lo, hi = gt["overall"]["median_abs_mm_ci95"]
+    assert 0.5 <= lo <= gt["overall"]["median_abs_mm"] <= hi <= 3.0
+    # against the vision label (0.3 mm from the truth, 3 samples late)
+    assert out["vision"]["by_kind"]["abs"]["n"] == int(((table["label"] == 1) & (table["material"] == "abs")).sum())
+    # force: only true contacts above 0.2 N count, and 10 % high reads 10 %
+    f = out["force"]
+    assert f["overall"]["n"] == int(((table["gt_contact"] == 1) & (table["gt_force_n"] > 0.2)).sum())
+    assert abs(f["overall"]["relative"]["median_abs_pct"] - 10.0) < 1e-6
+
+
+def test_error_by_arc_length_bins_the_true_location() -> None:
+    table = _table()
+    location = table["gt_s_mm"].fillna(0.0).to_numpy() + np.where(table["gt_s_mm"] > 25, 2.0, 0.1)
+    bins = error_by_arc_length(table, location, 2.5, 35.0)
+    by_lo = {b["s_lo_mm"]: b for b in bins}
+    assert set(by_lo) == {10.0, 20.0, 30.0, 32.5}
+    assert abs(by_lo[30.0]["median_abs_mm"] - 2.0) < 1e-9 and abs(by_lo[20.0]["median_abs_mm"] - 0.1) < 1e-9
