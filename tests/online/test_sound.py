@@ -83,3 +83,29 @@ def test_wav_is_mono_16_bit_of_the_session_length(tmp_path: Path) -> None:
         pcm = np.frombuffer(w.readframes(w.getnframes()), dtype="<i2")
     assert pcm[: int(0.5 * SR)].max() == 0  # p < 0.3 for the first 0.6 s
     assert np.abs(pcm).max() > 5000
+
+
+def test_location_moves_the_alarm_from_left_at_the_base_to_right_at_the_tip(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    import wave as _wave
+
+    from contactguard.online.config import SoundConfig
+    from contactguard.online.sound import Trace, render_trace, write_wav
+
+    n = 400  # 4 s at 100 Hz, in collision throughout: at the base for 2 s, then at the tip
+    t = np.arange(n, dtype=np.int64) * 10_000_000
+    loc = np.where(np.arange(n) < n // 2, 0.0, 35.0)
+    trace = Trace(t, np.full(n, 0.95), np.ones(n, np.int8), int(t[0]), int(t[-1]), loc)
+    cfg = SoundConfig()
+    audio = render_trace(trace, cfg, sensor_timeout_s=0.05)
+    assert audio.ndim == 2 and audio.shape[1] == 2
+    half = len(audio) // 2
+    first, second = audio[: half - 100], audio[half + 100 :]
+    assert np.abs(first[:, 0]).mean() > 20 * np.abs(first[:, 1]).mean()  # the base: left
+    assert np.abs(second[:, 1]).mean() > 20 * np.abs(second[:, 0]).mean()  # the tip: right
+    # no location (state off): the centre, the same on both sides
+    off = Trace(t, np.full(n, 0.5), np.zeros(n, np.int8), int(t[0]), int(t[-1]), np.full(n, np.nan))
+    centre = render_trace(off, cfg, sensor_timeout_s=0.05)
+    np.testing.assert_allclose(centre[:, 0], centre[:, 1])
+    path = write_wav(audio, cfg.sample_rate_hz, tmp_path / "stereo.wav")
+    with _wave.open(str(path)) as w:
+        assert w.getnchannels() == 2 and w.getnframes() == len(audio)
