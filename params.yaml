@@ -258,6 +258,7 @@ model:
     learning_rate:
     - 0.2
     max_rows: 4000
+    fit_max_rows: 10000
     group_folds: 3
     select_by: mean_abs
 tune:

@@ -31,5 +31,6 @@ regression:
   max_depth: [3, 5]
   learning_rate: [0.2]
   max_rows: 4000
+  fit_max_rows: 10000   # the final fit: a seeded subset of at most this many contact rows
   group_folds: 3
   select_by: mean_abs

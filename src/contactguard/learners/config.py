@@ -19,13 +19,16 @@ class RegressionConfig(Section):
     contact samples, then fitted on all of them."""
 
     enabled: bool = True
-    n_estimators: list[int] = Field(default_factory=lambda: [200], min_length=1)
+    n_estimators: list[int] = Field(default_factory=lambda: [150], min_length=1)
     max_depth: list[int] = Field(default_factory=lambda: [3, 5], min_length=1)
-    learning_rate: list[float] = Field(default_factory=lambda: [0.1, 0.3], min_length=1)
+    learning_rate: list[float] = Field(default_factory=lambda: [0.2], min_length=1)
     # the grid's fits use a seeded random subset of at most this many contact rows
-    max_rows: int | None = Field(default=6000, ge=100)
+    max_rows: int | None = Field(default=4000, ge=100)
+    # and the final fit at most this many (null: every contact row): sklearn's
+    # GBM takes ~3 s per 1000 rows for 150 trees of depth 5 on one loaded core
+    fit_max_rows: int | None = Field(default=10000, ge=100)
     # GroupKFold over placements (0: leave one placement out)
-    group_folds: int = Field(default=4, ge=0)
+    group_folds: int = Field(default=3, ge=0)
     # the configuration with the smallest out-of-fold error by this statistic (mm, N)
     select_by: Literal["mean_abs", "median_abs", "p90_abs"] = "mean_abs"
 

@@ -7,7 +7,7 @@ force regressor the recording's force topic (``gt_force_n``; no force label in
 the dataset, no force model). Which configuration: the smallest out-of-fold
 error (``model.regression.select_by``) of a small grid, by GroupKFold over
 placements on a seeded subset of at most ``max_rows`` contact rows; then one
-fit on every contact row, exported to ONNX and checked against the native
+fit on at most ``fit_max_rows`` of them, exported to ONNX and checked against the native
 model (``learners.regressor.check_parity``). The exports join the
 classifier's ``model.onnx`` (``merge_outputs``) in ``fit.fit_model``.
 """
@@ -88,8 +88,9 @@ def fit_target(library: str, name: str, data: OfflineData, cfg: RegressionConfig
     search_s = time.perf_counter() - t0
     best = min(search, key=lambda r: r["out_of_fold"][cfg.select_by])
     knobs = Knobs.from_dict(best["params"])
+    fit_rows = sample_rows(len(y), cfg.fit_max_rows, seed + 1)
     t0 = time.perf_counter()
-    reg = Regressor(library, knobs, seed=seed, n_threads=n_threads).fit(X, y)
+    reg = Regressor(library, knobs, seed=seed, n_threads=n_threads).fit(X[fit_rows], y[fit_rows])
     fit_s = time.perf_counter() - t0
     model = reg.to_onnx(name)
     max_diff = check_parity(library, name, reg.predict(X), onnx_values(model, X, name))
@@ -98,7 +99,8 @@ def fit_target(library: str, name: str, data: OfflineData, cfg: RegressionConfig
         "label": column,
         "unit": unit,
         "trained_on": "offline samples the camera labels a contact, with a finite label",
-        "n_train": int(len(y)),
+        "n_train": int(len(fit_rows)),
+        "n_contact_rows": int(len(y)),
         "params": best["params"],
         "native_params": reg.native_params(X.shape[1]),
         "fit_time_s": fit_s,
