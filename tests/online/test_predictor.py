@@ -234,3 +234,30 @@ def test_lightgbm_graphs_get_the_numba_walk_unless_the_output_is_altered() -> No
     sel = select_predictor(scaled, 3)
     assert sel.predictor.name == "onnxruntime-run"
     assert any("passed through unchanged" in n for n in sel.notes), sel.notes
+
+
+@pytest.mark.parametrize("library", ["sklearn_gbm", "sklearn_hist", "xgboost", "lightgbm"])
+def test_regressor_walk_reproduces_onnx_runtime_for_every_library(library: str) -> None:
+    """The runner's numba walk of a location regressor inside the classifier's
+    model.onnx gives ONNX Runtime's value on rows it has never seen."""
+    from contactguard.learners import build
+    from contactguard.learners.base import Knobs
+    from contactguard.learners.regressor import Regressor, merge_outputs, onnx_values
+    from contactguard.online.predictor import select_regressor
+
+    rng = np.random.default_rng(4)
+    X = rng.normal(size=(1500, 6)).astype(np.float32)
+    knobs = Knobs(n_estimators=40, max_depth=4, learning_rate=0.3)
+    clf = build(library, knobs).fit(X, (X[:, 2] > 0).astype(int))
+    reg = Regressor(library, knobs).fit(X, 20.0 + 6.0 * np.tanh(X[:, 0]) + X[:, 1])
+    onnx_bytes = merge_outputs(clf.to_onnx(), {"location": reg.to_onnx("location")}).SerializeToString()
+    x = np.zeros(6, np.float32)
+    walk, note = select_regressor(onnx_bytes, "location", x)
+    assert note.startswith("location: numba-"), note
+    rows = rng.normal(size=(300, 6)).astype(np.float32)
+    want = onnx_values(onnx_bytes, rows, "location")
+    got = np.empty(len(rows))
+    for i, row in enumerate(rows):
+        x[:] = row
+        got[i] = walk.predict()
+    assert np.abs(got - want).max() <= 1e-6 * np.abs(want).max()

@@ -114,7 +114,7 @@ def test_replay_sends_location_and_force_of_batch_prediction_while_in_collision(
     model = load_model(str(located_model.folder))
     cfg = _cfg()
     detector, notes = build_detector(model, cfg)
-    assert any(n.startswith("regressor location: numba-nodes") for n in notes), notes
+    assert any(n.startswith("regressor location: numba-") for n in notes), notes
     runner = Runner(detector, ReplaySource(s, speed=20), OscOut("127.0.0.1", receiver.port), cfg, trace=True)
     assert runner.run(duration_s=20).ended == "end of stream"
     runner.out.close()

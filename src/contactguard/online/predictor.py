@@ -370,6 +370,39 @@ def _walk_nodes_raw(feature, threshold, child, value, roots, base, x):  # noqa: 
     return s + base
 
 
+@njit(cache=True, nogil=True)
+def _walk_complete_raw(feature, threshold, leaves, depth, base, x):  # noqa: ANN001, ANN202 (numba types)
+    """:func:`_walk_complete`'s sum of leaves plus base, without the logistic (a regressor)."""
+    n_trees, n_inner = feature.shape
+    s = np.float32(0.0)
+    for t in range(n_trees):
+        i = 0
+        for _ in range(depth):
+            i = 2 * i + 2 - (x[feature[t, i]] <= threshold[t, i])
+        s += leaves[t, i - n_inner]
+    return s + base
+
+
+class RegressorCompleteWalk:
+    """A regressor output padded to complete trees (:func:`complete_layout`),
+    walked by numba on the classifier predictor's input buffer ``x``."""
+
+    name = "numba-complete"
+
+    def __init__(self, forest: Forest, x: np.ndarray) -> None:
+        splits, leaves = complete_layout(forest)
+        self._feature = np.ascontiguousarray(splits["feature"], dtype=np.int32)
+        self._threshold = np.ascontiguousarray(splits["threshold"], dtype=np.float32)
+        self._leaves = np.ascontiguousarray(leaves, dtype=np.float32)
+        self._depth = int(forest.depth)
+        self._base = np.float32(forest.base)
+        self.x = x
+        self.predict()  # compile (or load numba's cache) now
+
+    def predict(self) -> float:
+        return float(_walk_complete_raw(self._feature, self._threshold, self._leaves, self._depth, self._base, self.x))
+
+
 class RegressorWalk:
     """A regressor output of the model (``parse_regressor``) walked node by node by
     numba on the classifier predictor's input buffer ``x`` (the same features)."""
@@ -406,27 +439,36 @@ class OrtOutput:
         return float(self.session.run(self._names, {self._in: self.x.reshape(1, -1)})[0].reshape(-1)[0])
 
 
-def select_regressor(onnx_bytes: bytes, output: str, x: np.ndarray) -> tuple[RegressorWalk | OrtOutput, str]:
-    """The numba walk of ``output`` when it reproduces ONNX Runtime on probe inputs
-    (within 1e-6 of the value's magnitude, float32 rounding), else ONNX Runtime;
-    and a note saying which."""
+def select_regressor(
+    onnx_bytes: bytes, output: str, x: np.ndarray
+) -> tuple[RegressorCompleteWalk | RegressorWalk | OrtOutput, str]:
+    """The first numba walk of ``output`` (complete trees, then node by node)
+    that reproduces ONNX Runtime on probe inputs (within 1e-6 of the value's
+    magnitude, float32 rounding), else ONNX Runtime; and a note saying which."""
     ref = OrtOutput(onnx_bytes, output, x)
     try:
         forest = parse_regressor(onnx_bytes, output)
-        walk = RegressorWalk(forest, x)
     except Unavailable as why:
         return ref, f"{output}: onnxruntime ({why})"
     rows = probe_inputs(forest)
     saved = x.copy()
-    worst = 0.0
-    for row in rows:
-        x[:] = row
-        a, b = walk.predict(), ref.predict()
-        worst = max(worst, abs(a - b) / max(1.0, abs(b)))
-    x[:] = saved
-    if worst > MATCH_TOLERANCE:
-        return ref, f"{output}: onnxruntime (the numba walk differs by {worst:.2g} relative)"
-    return walk, f"{output}: numba-nodes ({len(forest.roots)} trees, depth {forest.depth}; matches onnxruntime within {worst:.1g} relative)"
+    reasons = []
+    for make in (RegressorCompleteWalk, RegressorWalk):
+        try:
+            walk = make(forest, x)
+        except Unavailable as why:
+            reasons.append(f"{make.name}: {why}")
+            continue
+        worst = 0.0
+        for row in rows:
+            x[:] = row
+            a, b = walk.predict(), ref.predict()
+            worst = max(worst, abs(a - b) / max(1.0, abs(b)))
+        x[:] = saved
+        if worst <= MATCH_TOLERANCE:
+            return walk, f"{output}: {walk.name} ({len(forest.roots)} trees, depth {forest.depth}; matches onnxruntime within {worst:.1g} relative)"
+        reasons.append(f"{make.name} differs by {worst:.2g} relative")
+    return ref, f"{output}: onnxruntime ({'; '.join(reasons)})"
 
 
 class NumbaCompleteForestPredictor:
