@@ -55,6 +55,8 @@ def test_override_reaches_the_typed_config() -> None:
         ("model.libraries=[sklearn_gbm,catboost]", "model.libraries.1"),
         ("~cv.k", "cv.k"),
         ("+sim.colour=red", "sim.colour"),
+        # a force label is read from the ground-truth topic only (issue 13); null for none
+        ("source.topics.force=/rig/loadcell", "source.topics"),
     ],
 )
 def test_bad_value_is_refused_naming_the_key(override: str, key: str) -> None:
@@ -64,6 +66,11 @@ def test_bad_value_is_refused_naming_the_key(override: str, key: str) -> None:
     message = str(err.value)
     assert key in message
     assert "\n" not in message
+
+
+def test_without_a_force_topic_the_config_is_valid() -> None:
+    data = compose(["source.topics.force=null"], conf_dir=ROOT / "conf")
+    assert params_from_dict(data).source.topics.force is None
 
 
 def test_missing_params_file_says_what_to_do(tmp_path: Path) -> None:

@@ -199,3 +199,12 @@ def test_temporal_features_of_align_equal_a_sample_by_sample_stream(data, params
     got = batch[names].to_numpy()
     assert np.array_equal(np.isnan(at), np.isnan(got)) and np.isnan(got).any()
     assert np.nanmax(np.abs(at - got)) <= 1e-9
+
+
+def test_without_a_force_topic_there_is_no_force_label_and_nothing_fails(data, params) -> None:  # type: ignore[no-untyped-def]
+    s, labels = data
+    offline, unseen, meta, _ = build_dataset(s.sessions, s.fbg, labels, s.ground_truth, params.align, progress=False, with_force=False)
+    assert meta["force_label"] is None
+    assert offline["gt_force_n"].isna().all() and unseen["gt_force_n"].isna().all()
+    # the location label is there all the same: what a lab's camera gives
+    assert offline.loc[offline["label"] == 1, "label_s_mm"].notna().mean() > 0.9

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 
 from contactguard.section import Section
 
@@ -20,6 +20,15 @@ class TopicsConfig(Section):
     # null: the recordings have none, and no force model is trained. Only the
     # ground-truth topic (and a CSV session's ground_truth.csv) is read for it so far.
     force: str | None = "/sim/ground_truth"
+
+    @model_validator(mode="after")
+    def _force_from_ground_truth(self) -> TopicsConfig:
+        if self.force is not None and self.force != self.ground_truth:
+            raise ValueError(
+                f"force: {self.force!r} is not the ground-truth topic {self.ground_truth!r}; only the force_n field of "
+                "the ground-truth topic is read as the force label so far: set source.topics.force to it, or null for none"
+            )
+        return self
 
 
 class SourceConfig(Section):
