@@ -13,6 +13,7 @@ source:
     camera: /camera/overhead/image/compressed
     motors: /cm/motors/state
     ground_truth: /sim/ground_truth
+    force: /sim/ground_truth
   manifest: manifest.csv
   channel_names:
   - f0_n0
@@ -188,6 +189,9 @@ vision:
   min_core_area_px: 4
   base_exclusion_px: 30
   contact_band_px: 2
+  px_per_mm: 3.0
+  cm_length_mm: 35.0
+  centreline_band_px: 5
   skip_undecodable: false
   figure_frames: 4
 align:
@@ -244,6 +248,19 @@ model:
   threshold_gap: 0.2
   threshold_rule: events
   threshold_max_false_alarms_per_min: 0.5
+  regression:
+    enabled: true
+    n_estimators:
+    - 150
+    max_depth:
+    - 3
+    - 5
+    learning_rate:
+    - 0.2
+    max_rows: 4000
+    fit_max_rows: 10000
+    group_folds: 3
+    select_by: mean_abs
 tune:
   backend: local
   dask_address: ''
@@ -298,6 +315,10 @@ evaluate:
   intervals:
     n_resamples: 2000
     seed: 0
+  location:
+    cm_length_mm: 35.0
+    force_min_n: 0.2
+    bin_mm: 2.5
   sample_threshold: 0.5
   roc_points: 200
   promote: auto
@@ -347,3 +368,4 @@ runner:
     pulse_low_hz: 2.0
     pulse_high_hz: 10.0
     gain: 0.3
+    pan_length_mm: 35.0

@@ -71,6 +71,9 @@ class ModelMetadata:
     # the raw wavelengths the training data saw, per channel in channel_names order:
     # {"min": [...], "max": [...]} (nm; align's dataset.json); None for older models
     wavelength_range_nm: dict[str, list[float]] | None = None
+    # regressors inside model.onnx, by output name ("location" mm, "force" N):
+    # {"label", "unit", "params", "cv", "onnx_max_abs_diff", ...}; {} for none
+    targets: dict[str, Any] = field(default_factory=dict)
 
     REQUIRED = ("library", "feature_columns")
 
@@ -239,6 +242,20 @@ class ModelArtifact:
                 "the model and the dataset disagree, rerun 'dvc repro'"
             )
         return self.predict(table[self.feature_columns].to_numpy(dtype=np.float32))
+
+    @property
+    def targets(self) -> list[str]:
+        """The regressors' outputs in model.onnx ("location" mm, "force" N), as metadata lists them."""
+        return [str(k) for k in (self.meta.targets or {})]
+
+    def values(self, table: pd.DataFrame) -> dict[str, np.ndarray]:
+        """Each regressor's output (float64, (N,)) per row of a table holding the feature columns."""
+        if not self.targets:
+            return {}
+        x = table[self.feature_columns].to_numpy(dtype=np.float32)
+        sess = session(self.onnx_bytes, self.n_threads, str(self.onnx_path or self.location or self.uri))
+        out = sess.run(self.targets, {sess.get_inputs()[0].name: np.ascontiguousarray(x)})
+        return {name: np.asarray(v, dtype=np.float64).reshape(len(x), -1)[:, 0] for name, v in zip(self.targets, out, strict=True)}
 
     @property
     def name(self) -> str:

@@ -53,7 +53,13 @@ def test_offset_estimate_lands_within_a_frame_of_the_truth(data, params) -> None
 def test_samples_get_labels_on_the_fbg_clock(data, params) -> None:  # type: ignore[no-untyped-def]
     s, labels = data
     offline, unseen, meta, report = build_dataset(s.sessions, s.fbg, labels, s.ground_truth, params.align, progress=False)
-    assert list(offline.columns) == ["session_id", "placement_id", "material", "role", "t_ns", *meta["feature_columns"], "label", "gt_contact"]
+    assert list(offline.columns) == [
+        "session_id", "placement_id", "material", "role", "t_ns", *meta["feature_columns"], "label", "gt_contact",
+        "label_s_mm", "gt_s_mm", "gt_force_n",
+    ]
+    # the vision location rides with the collision label only
+    assert offline.loc[offline["label"] == 0, "label_s_mm"].isna().all()
+
     assert set(offline["session_id"]) == {"off0"} and set(unseen["session_id"]) == {"uns0"}
     assert offline["label"].dtype == np.int8 and offline["gt_contact"].dtype == np.int8
     channels = [f"f{f}_n{n}" for f in range(3) for n in range(3)]
@@ -65,6 +71,8 @@ def test_samples_get_labels_on_the_fbg_clock(data, params) -> None:  # type: ign
         "features": fitted,
         "label": "label",
         "group": "placement_id",
+        "location_label": "label_s_mm",
+        "force_label": "gt_force_n",  # the synthetic ground truth records the force
         "wavelength_range_nm": meta["wavelength_range_nm"],
     }
     # the raw wavelengths the offline session held, per channel: what the runner's plausibility check widens
@@ -191,3 +199,12 @@ def test_temporal_features_of_align_equal_a_sample_by_sample_stream(data, params
     got = batch[names].to_numpy()
     assert np.array_equal(np.isnan(at), np.isnan(got)) and np.isnan(got).any()
     assert np.nanmax(np.abs(at - got)) <= 1e-9
+
+
+def test_without_a_force_topic_there_is_no_force_label_and_nothing_fails(data, params) -> None:  # type: ignore[no-untyped-def]
+    s, labels = data
+    offline, unseen, meta, _ = build_dataset(s.sessions, s.fbg, labels, s.ground_truth, params.align, progress=False, with_force=False)
+    assert meta["force_label"] is None
+    assert offline["gt_force_n"].isna().all() and unseen["gt_force_n"].isna().all()
+    # the location label is there all the same: what a lab's camera gives
+    assert offline.loc[offline["label"] == 1, "label_s_mm"].notna().mean() > 0.9
