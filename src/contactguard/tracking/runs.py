@@ -1,4 +1,12 @@
-"""MLflow runs tagged so that a DVC experiment and its runs can be matched."""
+"""MLflow runs tagged so that a DVC experiment and its runs can be matched.
+
+Every run carries the git commit, the DVC stage and a ``pipeline`` tag: the
+DVC experiment's name under ``dvc exp run``, else ``git-<short commit>``; the
+evaluate runs put it in their names too, so two pipelines' runs are told apart
+in the runs table. The experiment is created as a model-training experiment
+(``mlflow.experimentKind``), and :func:`landing_url` is the UI's page that
+opens on its runs.
+"""
 
 from __future__ import annotations
 
@@ -25,13 +33,34 @@ def git_commit() -> str | None:
     return out.stdout.strip() or None
 
 
+# MLflow 3's experiment type: "custom_model_development" is model training (the
+# runs table), "genai_development" GenAI (traces); the UI reads this tag.
+EXPERIMENT_KIND_TAG = "mlflow.experimentKind"
+MODEL_TRAINING = "custom_model_development"
+EXPERIMENT_DESCRIPTION = (
+    "contactguard: one run per DVC stage. tune-<library> holds the search (a child per "
+    "configuration, held-out log-loss per boosting iteration as step metrics), train-<library> "
+    "the model, evaluate · <pipeline> its unseen-session figures (a child per library). "
+    "Tag 'pipeline' is the DVC experiment, or git-<commit> for a plain 'dvc repro'."
+)
+
+
+def pipeline_label(commit: str | None = None) -> str:
+    """Which pipeline a run belongs to: the DVC experiment, else the git commit (or "workspace")."""
+    if os.environ.get("DVC_EXP_NAME"):
+        return os.environ["DVC_EXP_NAME"]
+    commit = commit if commit is not None else git_commit()
+    return f"git-{commit[:7]}" if commit else "workspace"
+
+
 def run_tags(stage: str | None = None) -> dict[str, str]:
-    """Tags every run carries: git commit, DVC experiment name and stage when present."""
+    """Tags every run carries: git commit, pipeline, DVC experiment name and stage when present."""
     tags: dict[str, str] = {}
     commit = git_commit()
     if commit:
         tags["git_commit"] = commit
         tags["mlflow.source.git.commit"] = commit
+    tags["pipeline"] = pipeline_label(commit)
     if os.environ.get("DVC_EXP_NAME"):
         tags["dvc_exp_name"] = os.environ["DVC_EXP_NAME"]
     dvc_stage = os.environ.get("DVC_STAGE") or stage
@@ -47,10 +76,30 @@ def configure(cfg: MlflowConfig) -> str:
     uri = cfg.resolved_tracking_uri()
     mlflow.set_tracking_uri(uri)
     mlflow.set_registry_uri(uri)
-    if mlflow.get_experiment_by_name(cfg.experiment) is None:
-        mlflow.create_experiment(cfg.experiment, artifact_location=_artifact_location(uri))
+    experiment = mlflow.get_experiment_by_name(cfg.experiment)
+    if experiment is None:
+        mlflow.create_experiment(
+            cfg.experiment,
+            artifact_location=_artifact_location(uri),
+            tags={EXPERIMENT_KIND_TAG: MODEL_TRAINING, "mlflow.note.content": EXPERIMENT_DESCRIPTION},
+        )
+    elif EXPERIMENT_KIND_TAG not in experiment.tags:
+        # a store made before the tag: mark it once (a kind the user chose in the UI stays)
+        mlflow.MlflowClient().set_experiment_tag(experiment.experiment_id, EXPERIMENT_KIND_TAG, MODEL_TRAINING)
     mlflow.set_experiment(cfg.experiment)
     return uri
+
+
+def landing_url(experiment_id: str, base: str = "http://127.0.0.1:5000") -> str:
+    """The UI page that opens on the experiment's runs, evaluate runs first.
+
+    MLflow 3.18's UI picks its GenAI or model-training pages by a per-browser
+    setting (default GenAI: "Send your first trace"), not by the experiment's
+    tag; ``workflowType=machine_learning`` in the address overrides it."""
+    from urllib.parse import urlencode
+
+    query = urlencode({"workflowType": "machine_learning", "compareRunsMode": "TABLE"})
+    return f"{base.rstrip('/')}/#/experiments/{experiment_id}/runs?{query}"
 
 
 def _artifact_location(uri: str) -> str | None:

@@ -1,0 +1,51 @@
+"""What a user sees first in the MLflow UI: an experiment of model-training
+runs (not the GenAI landing page), each run named and tagged with the
+pipeline it belongs to."""
+
+from __future__ import annotations
+
+import pytest
+
+from contactguard.tracking import runs
+from contactguard.tracking.config import MlflowConfig
+
+
+def test_the_experiment_is_created_as_model_training_with_a_description(registry_uri: str) -> None:
+    import mlflow
+
+    runs.configure(MlflowConfig(tracking_uri=registry_uri, experiment="cg-ui", registered_model="cg"))
+    tags = mlflow.get_experiment_by_name("cg-ui").tags
+    assert tags["mlflow.experimentKind"] == "custom_model_development"
+    assert "tune-<library>" in tags["mlflow.note.content"]
+
+
+def test_an_experiment_made_before_the_kind_tag_gets_it_and_a_chosen_kind_stays(registry_uri: str) -> None:
+    import mlflow
+
+    old = mlflow.create_experiment("cg-old")
+    chosen = mlflow.create_experiment("cg-chosen", tags={"mlflow.experimentKind": "genai_development"})
+    for name in ("cg-old", "cg-chosen"):
+        runs.configure(MlflowConfig(tracking_uri=registry_uri, experiment=name, registered_model="cg"))
+    client = mlflow.MlflowClient()
+    assert client.get_experiment(old).tags["mlflow.experimentKind"] == "custom_model_development"
+    assert client.get_experiment(chosen).tags["mlflow.experimentKind"] == "genai_development"
+
+
+def test_runs_are_tagged_with_their_pipeline(registry_uri: str, monkeypatch: pytest.MonkeyPatch) -> None:
+    cfg = MlflowConfig(tracking_uri=registry_uri, experiment="cg-ui", registered_model="cg")
+    monkeypatch.setenv("DVC_EXP_NAME", "fewer-placements")
+    with runs.stage_run(cfg, "train") as run:
+        pass
+    import mlflow
+
+    tags = mlflow.get_run(run.info.run_id).data.tags
+    assert tags["pipeline"] == "fewer-placements" and tags["dvc_stage"] == "train"
+    monkeypatch.delenv("DVC_EXP_NAME")
+    assert runs.pipeline_label("0123456789abcdef") == "git-0123456"
+    assert runs.pipeline_label("") == "workspace"
+
+
+def test_the_landing_url_opens_the_runs_table_not_the_genai_pages() -> None:
+    url = runs.landing_url("7", "http://localhost:5000/")
+    assert url.startswith("http://localhost:5000/#/experiments/7/runs?")
+    assert "workflowType=machine_learning" in url
