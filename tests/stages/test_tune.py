@@ -104,6 +104,26 @@ def test_mlflow_parent_and_one_child_per_configuration(project: Path, offline) -
     assert len(history) == 4
     artifacts = {a.path for a in mlflow.tracking.MlflowClient().list_artifacts(parent.info.run_id)}
     assert {"lightgbm.json", "learning_curves_lightgbm.png"} <= artifacts
+    # the chosen configuration's child says so
+    (chosen,) = [c for c in children if c.data.tags.get("chosen") == "true"]
+    assert chosen.data.params["learning_rate"] == str(out["chosen"]["params"]["learning_rate"])
+    assert chosen.data.params["n_estimators"] == str(out["chosen"]["params"]["n_estimators"])
+
+
+def test_learning_curves_are_step_metrics_on_the_tune_run(project: Path, offline) -> None:
+    import mlflow
+
+    p = stage_params(curves={"enabled": True, "learning_rates": [1.0, 0.3], "subsamples": [1.0]})
+    training.tune(p, "lightgbm", offline, log_mlflow=True)
+    curves = pd.read_csv(paths.curves_csv("lightgbm"))
+    exp = mlflow.get_experiment_by_name(p.mlflow.experiment)
+    (parent,) = [r for r in mlflow.search_runs([exp.experiment_id], output_format="list") if "mlflow.parentRunId" not in r.data.tags]
+    client = mlflow.tracking.MlflowClient()
+    for series in ("lr1_ss1", "lr0.3_ss1"):
+        history = sorted(client.get_metric_history(parent.info.run_id, f"held_out_log_loss/{series}"), key=lambda m: m.step)
+        # one point per boosting iteration, the values the csv for dvc plots holds
+        assert [m.step for m in history] == list(curves["iteration"])
+        assert [m.value for m in history] == pytest.approx(list(curves[series]), rel=1e-5)
 
 
 def test_ground_truth_and_clock_can_never_be_features(tmp_path: Path, offline_frame) -> None:

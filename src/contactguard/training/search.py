@@ -5,7 +5,9 @@ Writes reports/tune/<library>.json (the chosen configuration and the full
 table, k-fold and grouped side by side), reports/tune/<library>.md (the table
 in the layout of the paper's Table 1) and, when enabled,
 reports/plots/tune/<library>_learning_curves.{csv,png} (Fig. 3). MLflow: a
-parent run per library, one nested run per configuration.
+parent run per library (the learning curves as step metrics
+``held_out_log_loss/<series>``, step = boosting iteration), one nested run per
+configuration, the chosen one tagged ``chosen=true``.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from contactguard.io import atomic_path, read_json, write_json_atomically, write
 from contactguard.training.params import StageParams, check_library
 from contactguard.tuning import report as tune_report
 from contactguard.tuning.backends import executor
-from contactguard.tuning.curves import figure, learning_curves
+from contactguard.tuning.curves import figure, learning_curves, log_step_metrics
 from contactguard.tuning.cv import make_folds
 from contactguard.tuning.data import OfflineData, sample_rows
 from contactguard.tuning.search import ConfigResult, two_stage_search
@@ -73,8 +75,8 @@ def _context(params: StageParams, library: str, data: OfflineData, tuned: Offlin
     }
 
 
-def _child_logger(params: StageParams, library: str) -> Callable[[ConfigResult], None]:
-    """One nested MLflow run per configuration tried."""
+def _child_logger(params: StageParams, library: str, run_ids: dict[tuple[int, str], str]) -> Callable[[ConfigResult], None]:
+    """One nested MLflow run per configuration tried; ``run_ids[(stage, knobs label)]`` its id."""
     import mlflow
 
     from contactguard.tracking.runs import stage_run
@@ -87,7 +89,8 @@ def _child_logger(params: StageParams, library: str) -> Callable[[ConfigResult],
             run_name=f"{library}-s{r.stage}-{r.knobs.label()}",
             nested=True,
             tags={"library": library},
-        ):
+        ) as run:
+            run_ids[(r.stage, r.knobs.label())] = run.info.run_id
             metrics: dict[str, float] = {"fit_time_s": r.fit_time_s, "cv_time_s": r.cv_time_s}
             for kind, s in r.scores.items():
                 metrics |= {f"{kind}_mean": s.mean, f"{kind}_std": s.std, f"{kind}_log_loss": float(sum(s.log_loss) / len(s.log_loss))}
@@ -115,6 +118,8 @@ def _curves(params: StageParams, library: str, tuned: OfflineData, folds: dict[s
         import mlflow
 
         mlflow.log_figure(fig, f"learning_curves_{library}.png")
+        log_step_metrics(curves)
+        mlflow.set_tag("learning_curves_held_out", f"{select_by} fold 1: {held}")
     import matplotlib.pyplot as plt
 
     plt.close(fig)
@@ -126,7 +131,8 @@ def _search(params: StageParams, library: str, data: OfflineData, log_mlflow: bo
     rows = sample_rows(len(data.y), params.tune.max_rows, params.seed)
     tuned = data.subset(rows)
     folds = make_folds(tuned.groups, params.cv, params.seed)
-    on_result = _child_logger(params, library) if log_mlflow else None
+    child_runs: dict[tuple[int, str], str] = {}
+    on_result = _child_logger(params, library, child_runs) if log_mlflow else None
     with executor(params.tune, tuned.X, tuned.y, folds) as ex:
         result = two_stage_search(
             library,
@@ -139,6 +145,11 @@ def _search(params: StageParams, library: str, data: OfflineData, log_mlflow: bo
             params.model.n_threads,
             on_result=on_result,
         )
+    chosen_run = child_runs.get((result.chosen.stage, result.chosen.knobs.label()))
+    if chosen_run is not None:
+        import mlflow
+
+        mlflow.MlflowClient().set_tag(chosen_run, "chosen", "true")
     out = tune_report.search_report(result, **_context(params, library, data, tuned, folds))
     if params.tune.curves.enabled:
         out["learning_curves"] = _curves(params, library, tuned, folds, result, log_mlflow)

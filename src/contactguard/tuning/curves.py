@@ -45,6 +45,36 @@ def learning_curves(
     return pd.DataFrame(columns)
 
 
+# the step metrics' names: "<METRIC_PREFIX>/<series>"; MLflow's charts put one
+# section per prefix, so the curves of every tune run sit together
+METRIC_PREFIX = "held_out_log_loss"
+_BATCH = 1000  # MLflow's log_batch takes at most 1000 metrics a call
+
+
+def log_step_metrics(curves: pd.DataFrame, run_id: str | None = None) -> int:
+    """Log each series as a step metric (step = boosting iteration) on ``run_id``
+    (default: the active run), so MLflow's own charts draw and compare the
+    curves across runs; return how many points were logged."""
+    import time
+
+    import mlflow
+    from mlflow.entities import Metric
+
+    run_id = run_id or mlflow.active_run().info.run_id
+    now = int(time.time() * 1000)
+    points = [
+        Metric(f"{METRIC_PREFIX}/{name}", float(loss), now, int(step))
+        for name in curves.columns
+        if name != "iteration"
+        for step, loss in zip(curves["iteration"], curves[name], strict=True)
+        if np.isfinite(loss)
+    ]
+    client = mlflow.MlflowClient()
+    for i in range(0, len(points), _BATCH):
+        client.log_batch(run_id, metrics=points[i : i + _BATCH], synchronous=True)
+    return len(points)
+
+
 def figure(curves: pd.DataFrame, library: str, cfg: CurvesConfig, held_out: str) -> Any:
     """Two panels like Fig. 3: without subsampling (shrinkage) and with it."""
     import matplotlib
