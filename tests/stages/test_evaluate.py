@@ -175,3 +175,37 @@ def test_models_without_a_registry_says_to_run_the_pipeline(make_project: Callab
     (tmp_path / "mlflow.db").unlink()
     out = CliRunner().invoke(app, ["models"])
     assert isinstance(out.exception, RegistryError) and "run the pipeline" in str(out.exception)
+
+
+def test_each_library_run_holds_its_figures_and_a_few_metrics_under_one_pipeline_parent(
+    make_project: Callable[..., Path], registry_uri: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import mlflow
+
+    # given: two libraries evaluated by a DVC experiment
+    make_project({"sklearn_gbm": {"cv": 0.90}, "sklearn_hist": {"cv": 0.80, "seed": 1}})
+    monkeypatch.setenv("DVC_EXP_NAME", "exp-one")
+
+    # when
+    metrics, _ = run_stage()
+
+    # then: one evaluate run named after the pipeline, a child per library under it
+    client = mlflow.MlflowClient()
+    found = mlflow.search_runs(search_all_experiments=True, output_format="list")
+    (parent,) = [r for r in found if r.info.run_name == "evaluate · exp-one"]
+    children = {r.data.tags["library"]: r for r in found if r.data.tags.get("mlflow.parentRunId") == parent.info.run_id}
+    assert set(children) == {"sklearn_gbm", "sklearn_hist"}
+    gbm = children["sklearn_gbm"]
+    assert gbm.info.run_name == "evaluate-sklearn_gbm · exp-one" and gbm.data.tags["pipeline"] == "exp-one"
+    # the figures people compare as metrics, every figure in metrics.json
+    overall = metrics["sklearn_gbm"]["overall"]
+    assert gbm.data.metrics["unseen.balanced_accuracy"] == pytest.approx(overall["balanced_accuracy"])
+    assert gbm.data.metrics["unseen.false_alarms_per_min"] == pytest.approx(overall["false_alarms_per_min"])
+    assert gbm.data.metrics["cv_score"] == pytest.approx(0.90) and len(gbm.data.metrics) <= 10
+    logged = json.loads(Path(mlflow.artifacts.download_artifacts(run_id=gbm.info.run_id, artifact_path="metrics.json")).read_text())
+    assert logged["overall"]["n_events"] == overall["n_events"] and set(logged["by_kind"]) == {"abs", "gelatin", "hand"}
+    # each library's timeline on its own run, the figures comparing the libraries on the parent
+    assert [a.path for a in client.list_artifacts(gbm.info.run_id, "figures")] == ["figures/timeline_sklearn_gbm.png"]
+    shared = {a.path for a in client.list_artifacts(parent.info.run_id, "figures")}
+    assert shared == {"figures/roc.png", "figures/confusion.png", "figures/per_kind.png"}
+    assert len(parent.data.metrics) <= 10

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import datetime as dt
 import re
+from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -20,7 +22,7 @@ import pandas as pd
 from contactguard.evaluation.intervals import HEADLINE, with_interval
 from contactguard.evaluation.report import Decision, LibraryResult
 from contactguard.tracking import registry
-from contactguard.tracking.runs import flatten, git_commit, stage_run
+from contactguard.tracking.runs import flatten, git_commit, pipeline_label, stage_run
 
 if TYPE_CHECKING:
     from mlflow import MlflowClient
@@ -58,6 +60,30 @@ def numeric_metrics(metrics: dict[str, Any]) -> dict[str, float]:
         else:
             flat[k] = v
     return {metric_key(k): float(v) for k, v in flat.items() if isinstance(v, (int, float)) and np.isfinite(v)}
+
+
+# what a library's evaluate run logs as metrics (the figures people compare
+# across runs, overall on the unseen sessions); every other figure is in its
+# metrics.json artifact
+LOGGED = (
+    "balanced_accuracy",
+    "roc_auc",
+    "f1",
+    "false_alarms_per_min",
+    "missed_share",
+    "latency_median_ms",
+    "latency_p95_ms",
+)
+
+
+def run_metrics(r: LibraryResult) -> dict[str, float]:
+    """The few metrics of a library's evaluate run: ``unseen.<key>`` of :data:`LOGGED`, the CV score, the fit time."""
+    overall = numeric_metrics(r.evaluation.metrics["overall"])
+    out = {f"unseen.{k}": overall[k] for k in LOGGED if k in overall} | {"cv_score": float(r.cv.mean)}
+    fit = r.metadata.get("fit_time_s")
+    if isinstance(fit, (int, float)) and np.isfinite(fit):
+        out["fit_time_s"] = float(fit)
+    return out
 
 
 def _tag(block: dict[str, Any], key: str) -> Any:
@@ -98,17 +124,27 @@ def register_results(
     results: list[LibraryResult],
     models: dict[str, ModelArtifact],
     unseen: pd.DataFrame,
+    figures: Mapping[str, Sequence[Path]] | None = None,
 ) -> None:
-    """One nested run per library (its unseen metrics, its logged model) and one
-    registry version; sets ``result.version``. Call inside the stage's run."""
+    """One nested run per library and one registry version; sets ``result.version``.
+    Call inside the stage's run. The run holds the library's headline unseen
+    metrics (:func:`run_metrics`), every figure in ``metrics.json``, its
+    ``figures[library]`` and the logged model."""
     import mlflow
 
+    figures = figures or {}
     commit = git_commit()
+    pipeline = pipeline_label(commit)
     for r in results:
         model = models[r.library]
         example = unseen[model.feature_columns].head(5).to_numpy(dtype=np.float32)
-        with stage_run(mlflow_cfg, "evaluate", run_name=f"evaluate-{r.library}", nested=True, tags={"library": r.library}):
-            mlflow.log_metrics(numeric_metrics(r.evaluation.metrics) | {"cv_score": r.cv.mean})
+        with stage_run(
+            mlflow_cfg, "evaluate", run_name=f"evaluate-{r.library} · {pipeline}", nested=True, tags={"library": r.library}
+        ):
+            mlflow.log_metrics(run_metrics(r))
+            mlflow.log_dict(r.evaluation.metrics, "metrics.json")
+            for figure in figures.get(r.library, ()):
+                mlflow.log_artifact(str(figure), "figures")
             reg = registry.register_trained(client, mlflow_cfg.registered_model, model, example, version_tags(r, commit))
         r.version, r.reused = reg.version, reg.reused
 

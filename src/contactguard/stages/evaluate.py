@@ -18,7 +18,10 @@ from contactguard.evaluation.report import LibraryResult, metrics_document, mode
 from contactguard.evaluation.selection import choose_winner, cv_gate_failures, gate_failures, read_cv_score
 from contactguard.io import atomic_path, read_json, write_json_atomically, write_text_atomically
 from contactguard.tracking import registry
-from contactguard.tracking.runs import git_commit, stage_run
+from contactguard.tracking.runs import git_commit, pipeline_label, stage_run
+
+
+VISION_LOGGED = ("balanced_accuracy", "latency_median_ms", "missed_share", "false_alarms_per_min")
 
 
 def _read_unseen() -> pd.DataFrame:
@@ -75,9 +78,12 @@ def main() -> None:
     import mlflow
 
     name = params.mlflow.registered_model
-    with stage_run(params.mlflow, "evaluate", params={"evaluate": cfg.model_dump()}):
+    timelines = {ev.library: [paths.EVALUATE_FIGURES / f"timeline_{ev.library}.png"] for ev in evals}
+    with stage_run(
+        params.mlflow, "evaluate", params={"evaluate": cfg.model_dump()}, run_name=f"evaluate · {pipeline_label()}"
+    ):
         client = registry.connect(mlflow.get_tracking_uri())
-        register_results(params.mlflow, client, results, models, unseen)
+        register_results(params.mlflow, client, results, models, unseen, figures=timelines)
         decision = decide(client, name, results, winner)
         doc = metrics_document(results, decision, labels)
         write_json_atomically(doc, paths.METRICS)
@@ -86,9 +92,17 @@ def main() -> None:
         write_text_atomically(
             model_card(card_for, results, decision, cfg, unseen, dataset, labels, git_commit()), paths.MODEL_CARD
         )
-        mlflow.log_metrics({k: v for k, v in numeric_metrics(doc).items() if k.startswith(("registry.", "vision_labels."))})
+        # the camera labels against the ground truth, overall (the rest is in metrics.json)
+        labelled = numeric_metrics(doc.get("vision_labels") or {}).items()
+        mlflow.log_metrics(
+            {f"vision_labels.{k}": v for k, v in labelled if k.removeprefix("overall.") in VISION_LOGGED}
+            | {f"registry.{k}": v for k, v in numeric_metrics(doc.get("registry") or {}).items()}
+        )
         mlflow.set_tags({"winner": winner, "decision": decision.alias, "winner_version": str(decision.winner_version)})
-        mlflow.log_artifacts(str(paths.EVALUATE_FIGURES), "figures")
+        # the figures that compare the libraries; each library's timeline is on its own run
+        for figure in sorted(paths.EVALUATE_FIGURES.glob("*.png")):
+            if not figure.name.startswith("timeline_"):
+                mlflow.log_artifact(str(figure), "figures")
         mlflow.log_artifacts(str(paths.ROC), "plots/roc")
         for path in (paths.METRICS, paths.PROMOTION, paths.MODEL_CARD):
             mlflow.log_artifact(str(path))

@@ -149,7 +149,17 @@ def train(params: StageParams, library: str, data: OfflineData, log_mlflow: bool
                 "threshold_off": metadata["thresholds"]["off"],
             }
         )
-        mlflow.set_tags({"data_hash": metadata["data_hash"], "onnx_sha256": metadata["onnx_sha256"]})
+        mlflow.set_tags(
+            {
+                "data_hash": metadata["data_hash"],
+                "onnx_sha256": metadata["onnx_sha256"],
+                "mlflow.note.content": (
+                    f"{library} fitted on every offline session with the configuration chosen by tune-{library}; "
+                    f"oof_* metrics are out of fold ({metadata['cv']['select_by']} CV). Its unseen-session "
+                    f"figures are on the evaluate-{library} run of the same pipeline."
+                ),
+            }
+        )
         learner.log_mlflow(target, data.X[:5])
         for name in (METADATA_FILE, metadata["native_file"], ONNX_FILE):
             mlflow.log_artifact(str(target / name), artifact_path="model_dir")
