@@ -196,20 +196,18 @@ stages:
       - cv
       - tune
       - model
+    # cached by DVC, not committed to git: a fresh clone has no cache, so it runs
+    # tune and its MLflow store gets the tuning runs and their learning curves
     metrics:
-      - reports/tune/${item.library}.json:
-          cache: false
+      - reports/tune/${item.library}.json
     outs:
-      - reports/tune/${item.library}.md:
-          cache: false
+      - reports/tune/${item.library}.md
     plots:
       - reports/plots/tune/${item.library}_learning_curves.csv:
-          cache: false
           x: iteration
           x_label: boosting iteration
           y_label: held-out log-loss
-      - reports/plots/tune/${item.library}_learning_curves.png:
-          cache: false
+      - reports/plots/tune/${item.library}_learning_curves.png
 
   tune_table:
     # every library's tune report side by side; the deps are the reports of
