@@ -45,7 +45,34 @@ def test_runs_are_tagged_with_their_pipeline(registry_uri: str, monkeypatch: pyt
     assert runs.pipeline_label("") == "workspace"
 
 
-def test_the_landing_url_opens_the_runs_table_not_the_genai_pages() -> None:
+def test_the_landing_url_opens_the_runs_table_with_the_key_metrics(registry_uri: str) -> None:
+    import json
+
+    import mlflow
+
     url = runs.landing_url("7", "http://localhost:5000/")
     assert url.startswith("http://localhost:5000/#/experiments/7/runs?")
-    assert "workflowType=machine_learning" in url
+    assert "workflowType=machine_learning" in url and f"viewStateShareKey={runs.VIEW_KEY}" in url
+    # the view the address names is stored with the experiment, its columns the metrics people compare
+    runs.configure(MlflowConfig(tracking_uri=registry_uri, experiment="cg-ui", registered_model="cg"))
+    view = json.loads(mlflow.get_experiment_by_name("cg-ui").tags[f"mlflow.sharedViewState.{runs.VIEW_KEY}"])
+    assert {"metrics.`cv_score`", "metrics.`unseen.balanced_accuracy`", "tags.`pipeline`"} <= set(view["selectedColumns"])
+    assert view["groupBy"]["groupByKeys"] == [{"mode": "tag", "groupByData": "pipeline"}]
+
+
+def test_the_landing_filter_keeps_stage_and_library_runs_and_leaves_out_configurations(registry_uri: str) -> None:
+    import json
+
+    import mlflow
+
+    cfg = MlflowConfig(tracking_uri=registry_uri, experiment="cg-ui", registered_model="cg")
+    with runs.stage_run(cfg, "tune", run_name="tune-x"):
+        with runs.stage_run(cfg, "tune", run_name="x-s1", nested=True, tags={"run_kind": "configuration"}):
+            pass
+    with runs.stage_run(cfg, "evaluate", run_name="evaluate"):
+        with runs.stage_run(cfg, "evaluate", run_name="evaluate-x", nested=True, tags={"run_kind": "library"}):
+            pass
+    exp = mlflow.get_experiment_by_name("cg-ui")
+    view = json.loads(exp.tags[runs.VIEW_TAG])
+    shown = mlflow.search_runs([exp.experiment_id], view["searchFilter"], output_format="list")
+    assert sorted(r.info.run_name for r in shown) == ["evaluate", "evaluate-x", "tune-x"]

@@ -139,7 +139,7 @@ def register_results(
         model = models[r.library]
         example = unseen[model.feature_columns].head(5).to_numpy(dtype=np.float32)
         with stage_run(
-            mlflow_cfg, "evaluate", run_name=f"evaluate-{r.library} · {pipeline}", nested=True, tags={"library": r.library}
+            mlflow_cfg, "evaluate", run_name=f"evaluate-{r.library} · {pipeline}", nested=True, tags={"library": r.library, "run_kind": "library"}
         ):
             mlflow.log_metrics(run_metrics(r))
             mlflow.log_dict(r.evaluation.metrics, "metrics.json")

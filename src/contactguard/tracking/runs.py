@@ -14,7 +14,7 @@ import contextlib
 import os
 import subprocess
 from pathlib import Path
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from typing import Any
 
 from contactguard.tracking.config import MlflowConfig
@@ -43,6 +43,47 @@ EXPERIMENT_DESCRIPTION = (
     "the model, evaluate · <pipeline> its unseen-session figures (a child per library). "
     "Tag 'pipeline' is the DVC experiment, or git-<commit> for a plain 'dvc repro'."
 )
+
+
+# The runs table's columns when opened by landing_url: MLflow 3.18 keeps a
+# browser's column choice in its local storage (default: no metric at all) and
+# loads a "shared view" from the experiment tag mlflow.sharedViewState.<key>
+# when the address says viewStateShareKey=<key>.
+VIEW_KEY = "contactguard-runs"
+VIEW_TAG = f"mlflow.sharedViewState.{VIEW_KEY}"
+VIEW_COLUMNS = (
+    ("metrics", "cv_score"),
+    ("metrics", "oof_balanced_accuracy"),
+    ("metrics", "unseen.balanced_accuracy"),
+    ("metrics", "unseen.false_alarms_per_min"),
+    ("metrics", "unseen.missed_share"),
+    ("metrics", "unseen.latency_p95_ms"),
+    ("metrics", "fit_time_s"),
+    ("tags", "pipeline"),
+    ("attributes", "Models"),
+)
+
+
+# every run's "run_kind" tag: "stage" (one per DVC stage run), "library" (an
+# evaluate run's child per library), "configuration" (a tune run's child per
+# configuration tried); the landing view leaves the configurations out
+RUN_KIND_TAG = "run_kind"
+
+
+def landing_view() -> str:
+    """The shared view's JSON: :data:`VIEW_COLUMNS`; the runs grouped by pipeline,
+    newest first, without the tune configurations (a tune run's page lists them)."""
+    import json
+
+    return json.dumps(
+        {
+            "selectedColumns": [f"{kind}.`{key}`" for kind, key in VIEW_COLUMNS],
+            "searchFilter": f"tags.{RUN_KIND_TAG} != 'configuration'",
+            "orderByKey": "attributes.start_time",
+            "orderByAsc": False,
+            "groupBy": {"aggregateFunction": "average", "groupByKeys": [{"mode": "tag", "groupByData": "pipeline"}]},
+        }
+    )
 
 
 def pipeline_label(commit: str | None = None) -> str:
@@ -81,11 +122,18 @@ def configure(cfg: MlflowConfig) -> str:
         mlflow.create_experiment(
             cfg.experiment,
             artifact_location=_artifact_location(uri),
-            tags={EXPERIMENT_KIND_TAG: MODEL_TRAINING, "mlflow.note.content": EXPERIMENT_DESCRIPTION},
+            tags={
+                EXPERIMENT_KIND_TAG: MODEL_TRAINING,
+                "mlflow.note.content": EXPERIMENT_DESCRIPTION,
+                VIEW_TAG: landing_view(),
+            },
         )
-    elif EXPERIMENT_KIND_TAG not in experiment.tags:
-        # a store made before the tag: mark it once (a kind the user chose in the UI stays)
-        mlflow.MlflowClient().set_experiment_tag(experiment.experiment_id, EXPERIMENT_KIND_TAG, MODEL_TRAINING)
+    else:
+        # a store made before these tags: add them once (a kind the user chose in the UI stays)
+        client = mlflow.MlflowClient()
+        for key, value in ((EXPERIMENT_KIND_TAG, MODEL_TRAINING), (VIEW_TAG, None)):
+            if key not in experiment.tags:
+                client.set_experiment_tag(experiment.experiment_id, key, value or landing_view())
     mlflow.set_experiment(cfg.experiment)
     return uri
 
@@ -95,10 +143,11 @@ def landing_url(experiment_id: str, base: str = "http://127.0.0.1:5000") -> str:
 
     MLflow 3.18's UI picks its GenAI or model-training pages by a per-browser
     setting (default GenAI: "Send your first trace"), not by the experiment's
-    tag; ``workflowType=machine_learning`` in the address overrides it."""
+    tag; ``workflowType=machine_learning`` in the address overrides it, and
+    ``viewStateShareKey`` shows the metric columns of :func:`landing_view`."""
     from urllib.parse import urlencode
 
-    query = urlencode({"workflowType": "machine_learning", "compareRunsMode": "TABLE"})
+    query = urlencode({"workflowType": "machine_learning", "viewStateShareKey": VIEW_KEY})
     return f"{base.rstrip('/')}/#/experiments/{experiment_id}/runs?{query}"
 
 
@@ -136,7 +185,7 @@ def stage_run(
 
     if not nested:
         configure(cfg)
-    all_tags = run_tags(stage) | dict(tags or {})
+    all_tags = run_tags(stage) | {RUN_KIND_TAG: "child" if nested else "stage"} | dict(tags or {})
     with mlflow.start_run(run_name=run_name or stage, nested=nested, tags=all_tags) as run:
         if params:
             flat = {k: (v if v is not None else "null") for k, v in flatten(params).items()}
@@ -145,3 +194,21 @@ def stage_run(
             for i in range(0, len(items), 100):
                 mlflow.log_params(dict(items[i : i + 100]))
         yield run
+
+
+def print_landing(base: str = "http://127.0.0.1:5000") -> None:
+    """Say which page of ``make ui`` opens on the project's runs (``python -m contactguard.tracking.runs``)."""
+    from mlflow import MlflowClient
+
+    from contactguard.config import load_params
+
+    cfg = load_params().mlflow
+    experiment = MlflowClient(tracking_uri=cfg.resolved_tracking_uri()).get_experiment_by_name(cfg.experiment)
+    if experiment is None:
+        print(f"MLflow UI on {base} (no '{cfg.experiment}' runs yet: run 'make run' first)")
+    else:
+        print(f"MLflow UI: open {landing_url(experiment.experiment_id, base)}")
+
+
+if __name__ == "__main__":
+    print_landing()

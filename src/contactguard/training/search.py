@@ -88,7 +88,7 @@ def _child_logger(params: StageParams, library: str, run_ids: dict[tuple[int, st
             params={"stage": r.stage, **r.knobs.to_dict()},
             run_name=f"{library}-s{r.stage}-{r.knobs.label()}",
             nested=True,
-            tags={"library": library},
+            tags={"library": library, "run_kind": "configuration"},
         ) as run:
             run_ids[(r.stage, r.knobs.label())] = run.info.run_id
             metrics: dict[str, float] = {"fit_time_s": r.fit_time_s, "cv_time_s": r.cv_time_s}
