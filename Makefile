@@ -7,7 +7,7 @@ BIN := $(abspath $(VENV))/bin
 export PATH := $(BIN):$(PATH)
 export PYTHONUNBUFFERED := 1
 
-.PHONY: setup run test test-all bench ui params clean-data
+.PHONY: setup run test test-all bench ui screenshots params clean-data
 
 setup: $(VENV)/.installed
 
@@ -31,7 +31,13 @@ bench: setup
 	python benchmarks/run_all.py
 
 ui: setup
+	@python -m contactguard.tracking.runs
 	mlflow ui --backend-store-uri sqlite:///mlflow.db --host 127.0.0.1 --port 5000
+
+# docs/screenshots/*.png from mlflow.db (after `make run`); needs a Chromium
+# (Debian: apt-get install chromium), not part of `make test`
+screenshots: setup
+	python scripts/screenshots.py
 
 params: setup
 	contactguard config compose
