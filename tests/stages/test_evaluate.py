@@ -206,6 +206,8 @@ def test_each_library_run_holds_its_figures_and_a_few_metrics_under_one_pipeline
     assert logged["overall"]["n_events"] == overall["n_events"] and set(logged["by_kind"]) == {"abs", "gelatin", "hand"}
     # each library's timeline on its own run, the figures comparing the libraries on the parent
     assert [a.path for a in client.list_artifacts(gbm.info.run_id, "figures")] == ["figures/timeline_sklearn_gbm.png"]
+    # and as an image the run page shows
+    assert any(a.path.startswith("images/timeline") for a in client.list_artifacts(gbm.info.run_id, "images"))
     shared = {a.path for a in client.list_artifacts(parent.info.run_id, "figures")}
     assert shared == {"figures/roc.png", "figures/confusion.png", "figures/per_kind.png"}
     assert len(parent.data.metrics) <= 10

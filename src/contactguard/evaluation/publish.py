@@ -86,6 +86,20 @@ def run_metrics(r: LibraryResult) -> dict[str, float]:
     return out
 
 
+def log_figures(files: Sequence[Path], library: str | None = None) -> None:
+    """Log PNG figures on the active run: as files under ``figures/`` and as
+    images (key: the file's stem less ``_<library>``), which the run page's
+    "Model metrics" tab shows without opening the artifacts."""
+    import matplotlib.image
+    import mlflow
+
+    for f in files:
+        mlflow.log_artifact(str(f), "figures")
+        key = f.stem.removesuffix(f"_{library}") if library else f.stem
+        rgb = (matplotlib.image.imread(f)[..., :3] * 255).round().astype(np.uint8)
+        mlflow.log_image(rgb, key=key, step=0, synchronous=True)
+
+
 def _tag(block: dict[str, Any], key: str) -> Any:
     """A headline figure as ``"value [lo, hi]"`` (one tag, its 95 % interval beside it)."""
     return with_interval(block, key, ".4g") if key in HEADLINE else block[key]
@@ -143,8 +157,7 @@ def register_results(
         ):
             mlflow.log_metrics(run_metrics(r))
             mlflow.log_dict(r.evaluation.metrics, "metrics.json")
-            for figure in figures.get(r.library, ()):
-                mlflow.log_artifact(str(figure), "figures")
+            log_figures(figures.get(r.library, ()), r.library)
             reg = registry.register_trained(client, mlflow_cfg.registered_model, model, example, version_tags(r, commit))
         r.version, r.reused = reg.version, reg.reused
 

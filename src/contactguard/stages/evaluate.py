@@ -13,7 +13,7 @@ from contactguard.config import load_params
 from contactguard.errors import DatasetError
 from contactguard.evaluation import plots
 from contactguard.evaluation.evaluate import check_unseen, evaluate_model, label_quality
-from contactguard.evaluation.publish import decide, numeric_metrics, register_results
+from contactguard.evaluation.publish import decide, log_figures, numeric_metrics, register_results
 from contactguard.evaluation.report import LibraryResult, metrics_document, model_card, promotion_document
 from contactguard.evaluation.selection import choose_winner, cv_gate_failures, gate_failures, read_cv_score
 from contactguard.io import atomic_path, read_json, write_json_atomically, write_text_atomically
@@ -100,9 +100,7 @@ def main() -> None:
         )
         mlflow.set_tags({"winner": winner, "decision": decision.alias, "winner_version": str(decision.winner_version)})
         # the figures that compare the libraries; each library's timeline is on its own run
-        for figure in sorted(paths.EVALUATE_FIGURES.glob("*.png")):
-            if not figure.name.startswith("timeline_"):
-                mlflow.log_artifact(str(figure), "figures")
+        log_figures([f for f in sorted(paths.EVALUATE_FIGURES.glob("*.png")) if not f.name.startswith("timeline_")])
         mlflow.log_artifacts(str(paths.ROC), "plots/roc")
         for path in (paths.METRICS, paths.PROMOTION, paths.MODEL_CARD):
             mlflow.log_artifact(str(path))
