@@ -192,11 +192,10 @@ def pages(base: str, tracking_uri: str, experiment: str, model: str) -> dict[str
     evaluate = latest(f"attributes.run_name LIKE 'evaluate-{library}%'")
     tune = latest(f"attributes.run_name = 'tune-{library}'")
     run = f"{base}/#/experiments/{eid}/runs"
-    figure = quote(f"figures/timeline_{library}.png")
     shots = {
         "mlflow-runs.png": landing_url(eid, base),
         "mlflow-train-run.png": train and f"{run}/{train}?{ML}",
-        "mlflow-evaluate-figures.png": evaluate and f"{run}/{evaluate}/artifacts/{figure}?{ML}",
+        "mlflow-evaluate-figures.png": evaluate and f"{run}/{evaluate}/model-metrics?{ML}",
         "mlflow-learning-curves.png": tune and f"{run}/{tune}/model-metrics?{ML}",
         "mlflow-model.png": f"{base}/#/models/{quote(model)}",
     }
