@@ -242,8 +242,8 @@ stages:
     params:
       - model.libraries
     outs:
-      - reports/tune/table.md:
-          cache: false
+      # cached like the tune reports it reads (their timings change each run)
+      - reports/tune/table.md
 
   train:
     matrix:
