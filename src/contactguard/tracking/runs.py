@@ -198,11 +198,11 @@ def stage_run(
 
 def print_landing(base: str = "http://127.0.0.1:5000") -> None:
     """Say which page of ``make ui`` opens on the project's runs (``python -m contactguard.tracking.runs``)."""
+    import yaml
     from mlflow import MlflowClient
 
-    from contactguard.config import load_params
-
-    cfg = load_params().mlflow
+    # params.yaml's mlflow section only (contactguard.config imports this package)
+    cfg = MlflowConfig.model_validate(yaml.safe_load(Path("params.yaml").read_text())["mlflow"])
     experiment = MlflowClient(tracking_uri=cfg.resolved_tracking_uri()).get_experiment_by_name(cfg.experiment)
     if experiment is None:
         print(f"MLflow UI on {base} (no '{cfg.experiment}' runs yet: run 'make run' first)")
