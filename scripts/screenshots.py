@@ -188,6 +188,7 @@ def pages(base: str, tracking_uri: str, experiment: str, model: str) -> dict[str
 
     champion = client.get_model_version_by_alias(model, "champion") if _has_alias(client, model) else None
     library = (champion.tags or {}).get("library", "xgboost") if champion else "xgboost"
+    parent = latest("attributes.run_name LIKE 'evaluate · %'")
     train = latest(f"attributes.run_name = 'train-{library}'")
     evaluate = latest(f"attributes.run_name LIKE 'evaluate-{library}%'")
     tune = latest(f"attributes.run_name = 'tune-{library}'")
@@ -196,6 +197,7 @@ def pages(base: str, tracking_uri: str, experiment: str, model: str) -> dict[str
         "mlflow-runs.png": landing_url(eid, base),
         "mlflow-train-run.png": train and f"{run}/{train}?{ML}",
         "mlflow-evaluate-figures.png": evaluate and f"{run}/{evaluate}/model-metrics?{ML}",
+        "mlflow-evaluate-roc.png": parent and f"{run}/{parent}/artifacts/figures/roc.png?{ML}",
         "mlflow-learning-curves.png": tune and f"{run}/{tune}/model-metrics?{ML}",
         "mlflow-model.png": f"{base}/#/models/{quote(model)}",
     }
@@ -215,8 +217,8 @@ def main() -> None:
     ap.add_argument("--port", type=int, default=5055)
     ap.add_argument("--devtools-port", type=int, default=9229, help="Chromium's remote-debugging port")
     ap.add_argument("--chromium")
-    ap.add_argument("--size", default="1600,900", help="window WIDTH,HEIGHT")
-    ap.add_argument("--wait-s", type=float, default=8.0, help="seconds a page gets to render")
+    ap.add_argument("--size", default="1800,1000", help="window WIDTH,HEIGHT")
+    ap.add_argument("--wait-s", type=float, default=20.0, help="seconds a page gets to render (the grouped runs table needs ~15 s on 2 busy cores)")
     ap.add_argument("--out", type=Path, default=OUT)
     args = ap.parse_args()
 

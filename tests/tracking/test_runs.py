@@ -76,3 +76,11 @@ def test_the_landing_filter_keeps_stage_and_library_runs_and_leaves_out_configur
     view = json.loads(exp.tags[runs.VIEW_TAG])
     shown = mlflow.search_runs([exp.experiment_id], view["searchFilter"], output_format="list")
     assert sorted(r.info.run_name for r in shown) == ["evaluate", "evaluate-x", "tune-x"]
+
+
+def test_a_store_with_an_older_view_gets_this_codes_view(registry_uri: str) -> None:
+    import mlflow
+
+    exp = mlflow.create_experiment("cg-stale", tags={runs.VIEW_TAG: '{"selectedColumns": []}'})
+    runs.configure(MlflowConfig(tracking_uri=registry_uri, experiment="cg-stale", registered_model="cg"))
+    assert mlflow.MlflowClient().get_experiment(exp).tags[runs.VIEW_TAG] == runs.landing_view()

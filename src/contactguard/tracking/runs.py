@@ -129,11 +129,13 @@ def configure(cfg: MlflowConfig) -> str:
             },
         )
     else:
-        # a store made before these tags: add them once (a kind the user chose in the UI stays)
         client = mlflow.MlflowClient()
-        for key, value in ((EXPERIMENT_KIND_TAG, MODEL_TRAINING), (VIEW_TAG, None)):
-            if key not in experiment.tags:
-                client.set_experiment_tag(experiment.experiment_id, key, value or landing_view())
+        if EXPERIMENT_KIND_TAG not in experiment.tags:
+            # a store made before the tag: add it (a kind the user chose in the UI stays)
+            client.set_experiment_tag(experiment.experiment_id, EXPERIMENT_KIND_TAG, MODEL_TRAINING)
+        if experiment.tags.get(VIEW_TAG) != landing_view():
+            # this code's view (users' own views live in their browsers)
+            client.set_experiment_tag(experiment.experiment_id, VIEW_TAG, landing_view())
     mlflow.set_experiment(cfg.experiment)
     return uri
 
