@@ -62,6 +62,9 @@ LOCAL_STORAGE = {
 }
 
 
+TALL = {"mlflow-model.png"}
+
+
 class DevTools:
     """The few Chrome DevTools Protocol calls needed, over a stdlib websocket
     (no browser download, no extra package)."""
@@ -158,6 +161,9 @@ def shoot_all(browser: str, base: str, shots: dict[str, str], out: Path, size: s
             for key, value in LOCAL_STORAGE.items():
                 dev.call("Runtime.evaluate", expression=f"localStorage.setItem({json.dumps(key)}, {json.dumps(value)})")
             for name, url in shots.items():
+                # the registry page lists every version's tags: twice the height shows the aliases
+                tall = 2 if name in TALL else 1
+                dev.call("Emulation.setDeviceMetricsOverride", width=width, height=height * tall, deviceScaleFactor=1, mobile=False)
                 dev.call("Page.navigate", url="about:blank")
                 dev.call("Page.navigate", url=url)
                 time.sleep(wait_s)
