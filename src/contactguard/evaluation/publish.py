@@ -16,6 +16,8 @@ from __future__ import annotations
 import datetime as dt
 import os
 import re
+from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -24,7 +26,7 @@ import pandas as pd
 from contactguard.evaluation.intervals import interval
 from contactguard.evaluation.report import Decision, LibraryResult
 from contactguard.tracking import registry
-from contactguard.tracking.runs import flatten, git_commit, stage_run
+from contactguard.tracking.runs import flatten, git_commit, pipeline_label, stage_run
 
 if TYPE_CHECKING:
     from mlflow import MlflowClient
@@ -71,6 +73,45 @@ def _figure(block: dict[str, Any], key: str, fmt: str) -> tuple[str, str]:
         return "-", ""
     ci = interval(block, key)
     return format(v, fmt), (f"[{format(ci[0], fmt)}, {format(ci[1], fmt)}]" if ci is not None else "")
+
+
+# what a library's evaluate run logs as metrics (the figures people compare
+# across runs, overall on the unseen sessions); every other figure is in its
+# metrics.json artifact
+LOGGED = (
+    "balanced_accuracy",
+    "roc_auc",
+    "f1",
+    "false_alarms_per_min",
+    "missed_share",
+    "latency_median_ms",
+    "latency_p95_ms",
+)
+
+
+def run_metrics(r: LibraryResult) -> dict[str, float]:
+    """The few metrics of a library's evaluate run: ``unseen.<key>`` of :data:`LOGGED`, the CV score, the fit time."""
+    overall = numeric_metrics(r.evaluation.metrics["overall"])
+    out = {f"unseen.{k}": overall[k] for k in LOGGED if k in overall} | {"cv_score": float(r.cv.mean)}
+    fit = r.metadata.get("fit_time_s")
+    if isinstance(fit, (int, float)) and np.isfinite(fit):
+        out["fit_time_s"] = float(fit)
+    return out
+
+
+def log_figures(files: Sequence[Path], library: str | None = None) -> None:
+    """Log PNG figures on the active run: as files under ``figures/`` and as
+    images (key: the file's stem less ``_<library>``), which the run page's
+    "Model metrics" tab shows without opening the artifacts."""
+    import matplotlib.image
+    import mlflow
+
+    for f in files:
+        mlflow.log_artifact(str(f), "figures")
+        key = f.stem.removesuffix(f"_{library}") if library else f.stem
+        rgb = (matplotlib.image.imread(f)[..., :3] * 255).round().astype(np.uint8)
+        mlflow.log_image(rgb, key=key, step=0, synchronous=True)
+
 
 
 def version_tags(r: LibraryResult, commit: str | None, experiment: str | None, evaluate_run: str) -> dict[str, Any]:
@@ -123,21 +164,30 @@ def register_results(
     results: list[LibraryResult],
     models: dict[str, ModelArtifact],
     unseen: pd.DataFrame,
+    figures: Mapping[str, Sequence[Path]] | None = None,
 ) -> None:
-    """One nested run per library (its unseen metrics) and one registry version,
-    linked to the train run that logged the model where that run is in this store;
-    sets ``result.version``. Call inside the stage's run."""
+    """One nested run per library and one registry version, linked to the train
+    run that logged the model where that run is in this store; sets
+    ``result.version``. Call inside the stage's run. The run holds the
+    library's headline unseen metrics (:func:`run_metrics`), every figure in
+    ``metrics.json``, its ``figures[library]``."""
     import mlflow
 
+    figures = figures or {}
     commit = git_commit()
     experiment = experiment_name()
     experiment_ids = [mlflow.active_run().info.experiment_id] if mlflow.active_run() else []
+    pipeline = pipeline_label(commit)
     for r in results:
         model = models[r.library]
         example = unseen[model.feature_columns].head(5).to_numpy(dtype=np.float32)
-        with stage_run(mlflow_cfg, "evaluate", run_name=f"evaluate-{r.library}", nested=True, tags={"library": r.library}) as run:
+        with stage_run(
+            mlflow_cfg, "evaluate", run_name=f"evaluate-{r.library} · {pipeline}", nested=True, tags={"library": r.library, "run_kind": "library"}
+        ) as run:
             run_id = run.info.run_id
-            mlflow.log_metrics(numeric_metrics(r.evaluation.metrics) | {"cv_score": r.cv.mean})
+            mlflow.log_metrics(run_metrics(r))
+            mlflow.log_dict(r.evaluation.metrics, "metrics.json")
+            log_figures(figures.get(r.library, ()), r.library)
             mlflow.set_tags({"gates_passed": str(not r.failures).lower(), "gate_failures": "; ".join(r.failures) or "none"})
             reg = registry.register_trained(
                 client, mlflow_cfg.registered_model, model, example,

@@ -16,12 +16,15 @@ from contactguard.evaluation import plots
 from contactguard.evaluation.evaluate import check_unseen, evaluate_model, label_quality
 from contactguard.evaluation.location import error_by_arc_length, evaluate_targets
 from contactguard.evaluation.location import figure as location_figure
-from contactguard.evaluation.publish import decide, experiment_name, numeric_metrics, register_results
+from contactguard.evaluation.publish import decide, experiment_name, log_figures, numeric_metrics, register_results
 from contactguard.evaluation.report import LibraryResult, metrics_document, model_card, promotion_document
 from contactguard.evaluation.selection import choose_winner, cv_gate_failures, gate_failures, read_cv_score
 from contactguard.io import atomic_path, read_json, write_json_atomically, write_text_atomically
 from contactguard.tracking import registry
-from contactguard.tracking.runs import git_commit, stage_run
+from contactguard.tracking.runs import git_commit, pipeline_label, stage_run
+
+
+VISION_LOGGED = ("balanced_accuracy", "latency_median_ms", "missed_share", "false_alarms_per_min")
 
 
 def _read_unseen() -> pd.DataFrame:
@@ -98,9 +101,14 @@ def main() -> None:
     import mlflow
 
     name = params.mlflow.registered_model
-    with stage_run(params.mlflow, "evaluate", params={"evaluate": cfg.model_dump()}) as run:
+    # each library's own figures (its timeline, its location) go on its own run
+    own = ("timeline_", "location_")
+    timelines = {ev.library: [p for p in (paths.EVALUATE_FIGURES / f"{k}{ev.library}.png" for k in own) if p.exists()] for ev in evals}
+    with stage_run(
+        params.mlflow, "evaluate", params={"evaluate": cfg.model_dump()}, run_name=f"evaluate · {pipeline_label()}"
+    ) as run:
         client = registry.connect(mlflow.get_tracking_uri())
-        register_results(params.mlflow, client, results, models, unseen)
+        register_results(params.mlflow, client, results, models, unseen, figures=timelines)
         decision = decide(client, name, results, winner, cfg.promote, experiment_name(), run.info.run_id)
         doc = metrics_document(results, decision, labels)
         write_json_atomically(doc, paths.METRICS)
@@ -109,9 +117,15 @@ def main() -> None:
         write_text_atomically(
             model_card(card_for, results, decision, cfg, unseen, dataset, labels, git_commit()), paths.MODEL_CARD
         )
-        mlflow.log_metrics({k: v for k, v in numeric_metrics(doc).items() if k.startswith(("registry.", "vision_labels."))})
+        # the camera labels against the ground truth, overall (the rest is in metrics.json)
+        labelled = numeric_metrics(doc.get("vision_labels") or {}).items()
+        mlflow.log_metrics(
+            {f"vision_labels.{k}": v for k, v in labelled if k.removeprefix("overall.") in VISION_LOGGED}
+            | {f"registry.{k}": v for k, v in numeric_metrics(doc.get("registry") or {}).items()}
+        )
         mlflow.set_tags({"winner": winner, "decision": decision.alias, "winner_version": str(decision.winner_version)})
-        mlflow.log_artifacts(str(paths.EVALUATE_FIGURES), "figures")
+        # the figures that compare the libraries
+        log_figures([f for f in sorted(paths.EVALUATE_FIGURES.glob("*.png")) if not f.name.startswith(own)])
         mlflow.log_artifacts(str(paths.ROC), "plots/roc")
         for path in (paths.METRICS, paths.PROMOTION, paths.MODEL_CARD):
             mlflow.log_artifact(str(path))
