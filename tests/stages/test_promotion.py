@@ -78,7 +78,7 @@ def test_an_experiment_registers_what_it_trained_and_leaves_champion_alone(
     assert registry.alias_version(client, NAME, "champion") == new
     entry = registry.history(client, NAME)[-1]
     assert (entry["version"], entry["previous"], entry["experiment"]) == (new, champion, "wider-trees")
-    assert entry["run_id"] and client.get_run(entry["run_id"]).info.run_name == "evaluate"
+    assert entry["run_id"] and client.get_run(entry["run_id"]).info.run_name == "evaluate · wider-trees"
     assert f"in run {entry['run_id']} of experiment wider-trees" in client.get_model_version(NAME, new).description
     listing = CliRunner().invoke(app, ["models", "--history"])
     assert listing.exit_code == 0 and "of experiment wider-trees" in " ".join(listing.output.split())
