@@ -38,7 +38,8 @@ def test_model_folder_follows_the_contract(project: Path, offline) -> None:
     meta = training.train(p, "sklearn_hist", offline, log_mlflow=False)
     d = paths.model_dir("sklearn_hist")
     on_disk = json.loads((d / "metadata.json").read_text())
-    assert CONTRACT_KEYS <= on_disk.keys() and on_disk == json.loads(json.dumps(meta))
+    assert CONTRACT_KEYS <= on_disk.keys() and on_disk == json.loads(json.dumps(meta)) | {"fit_time_s": None}
+    assert meta["fit_time_s"] > 0  # this run's timing is returned (and logged), not written into the folder
     assert on_disk["feature_columns"] == offline.feature_columns
     assert on_disk["data_hash"] == "synthetic" and on_disk["native_file"] == "model.skops"
     assert hashlib.sha256((d / "model.onnx").read_bytes()).hexdigest() == on_disk["onnx_sha256"]
@@ -53,6 +54,17 @@ def test_model_folder_follows_the_contract(project: Path, offline) -> None:
     model = training.load_native(d)
     onx = onnx.load(str(d / "model.onnx"))
     np.testing.assert_allclose(onnx_proba(onx, offline.X), model.predict_proba(offline.X), atol=1e-5)
+
+
+@pytest.mark.parametrize("library", ["sklearn_hist", "sklearn_gbm", "xgboost", "lightgbm"])
+def test_retraining_the_same_data_writes_the_same_folder(project: Path, offline, library: str) -> None:
+    """No timing, timestamp or object id in the model folder: a rerun of train leaves dvc.lock as it was."""
+    p = _tuned(library, offline)
+    d = paths.model_dir(library)
+    training.train(p, library, offline, log_mlflow=False)
+    first = {f.name: f.read_bytes() for f in sorted(d.iterdir())}
+    training.train(p, library, offline, log_mlflow=False)
+    assert {f.name: f.read_bytes() for f in sorted(d.iterdir())} == first
 
 
 def test_train_measures_the_gates_figures_out_of_fold(project: Path, offline) -> None:

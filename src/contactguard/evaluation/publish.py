@@ -71,7 +71,7 @@ def version_tags(r: LibraryResult, commit: str | None) -> dict[str, Any]:
         "cv_score": r.cv.mean,
         "cv_select_by": r.cv.select_by,
         "git_commit": commit or "unknown",
-        "fit_time_s": r.metadata.get("fit_time_s", "unknown"),
+        "fit_time_s": r.fit_time_s if r.fit_time_s is not None else "unknown",
         "thresholds": r.evaluation.thresholds.to_dict(),
         "gates_passed": "true" if not r.failures else "false",
         "gate_failures": "; ".join(r.failures) or "none",

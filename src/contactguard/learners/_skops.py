@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import io
+import re
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -15,7 +18,42 @@ _TRUSTED_PREFIXES = ("sklearn.", "numpy.")
 def dump(model: Any, path: Path) -> None:
     import skops.io as sio
 
-    sio.dump(model, path)
+    path.write_bytes(canonical(sio.dumps(model)))
+
+
+_ID = re.compile(r'("__id__": *)(\d+)|("file": *")(\d+)(\.npy")')
+
+
+def canonical(data: bytes) -> bytes:
+    """The same skops archive with Python object ids (which skops uses to name objects and
+    their .npy files) renumbered in order of appearance and every zip entry dated 1980-01-01:
+    the same model always writes the same bytes, so a retrain of unchanged data leaves its
+    hash in dvc.lock as it was."""
+    source = zipfile.ZipFile(io.BytesIO(data))
+    numbers: dict[str, str] = {}
+
+    def renumber(match: re.Match[str]) -> str:
+        if match.group(2) is not None:
+            return match.group(1) + numbers.setdefault(match.group(2), str(len(numbers) + 1))
+        return match.group(3) + numbers.setdefault(match.group(4), str(len(numbers) + 1)) + match.group(5)
+
+    schema = _ID.sub(renumber, source.read("schema.json").decode("utf-8"))
+    out = io.BytesIO()
+    with zipfile.ZipFile(out, "w", compression=zipfile.ZIP_STORED) as target:
+        entries = []
+        for info in source.infolist():
+            name = info.filename
+            if name == "schema.json":
+                content = schema.encode("utf-8")
+            else:
+                stem, dot, ext = name.partition(".")
+                if stem not in numbers:
+                    raise ModelError(f"skops archive: {name} is not named in its schema")
+                name, content = numbers[stem] + dot + ext, source.read(info)
+            entries.append((name, content))
+        for name, content in sorted(entries):
+            target.writestr(zipfile.ZipInfo(name, date_time=(1980, 1, 1, 0, 0, 0)), content)
+    return out.getvalue()
 
 
 def load(path: Path) -> Any:

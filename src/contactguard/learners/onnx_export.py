@@ -132,6 +132,7 @@ def normalise(model: Any, library: str) -> Any:
         dst.CopyFrom(src)
     del graph.output[:]
     graph.output.extend(new_outs)
+    graph.name = library  # the converters name it by a fresh uuid: the same model would hash differently
     del model.metadata_props[:]
     entry = model.metadata_props.add()
     entry.key, entry.value = "library", library

@@ -1,5 +1,6 @@
 """``contactguard stage evaluate``: every trained model on every unseen session,
-figures, reports/metrics.json, the registry (every model a version; the
+figures, reports/metrics.json (every figure), reports/summary_metrics.json
+(DVC's metrics: the figures people compare), the registry (every model a version; the
 winner champion or candidate) and the model card."""
 
 from __future__ import annotations
@@ -14,7 +15,13 @@ from contactguard.errors import DatasetError
 from contactguard.evaluation import plots
 from contactguard.evaluation.evaluate import check_unseen, evaluate_model, label_quality
 from contactguard.evaluation.publish import decide, numeric_metrics, register_results
-from contactguard.evaluation.report import LibraryResult, metrics_document, model_card, promotion_document
+from contactguard.evaluation.report import (
+    LibraryResult,
+    metrics_document,
+    model_card,
+    promotion_document,
+    summary_metrics_document,
+)
 from contactguard.evaluation.selection import choose_winner, cv_gate_failures, gate_failures, read_cv_score
 from contactguard.io import atomic_path, read_json, write_json_atomically, write_text_atomically
 from contactguard.tracking import registry
@@ -48,7 +55,7 @@ def main() -> None:
         )
     eligible = {r.library for r in results if not r.cv_failures} if cfg.cv_gates else None
     winner = choose_winner(
-        [r.cv for r in results], {r.library: float(r.metadata.get("fit_time_s", "inf")) for r in results}, eligible
+        [r.cv for r in results], {r.library: r.fit_time_s if r.fit_time_s is not None else float("inf") for r in results}, eligible
     ).library
     if eligible is not None:
         for r in results:
@@ -81,6 +88,7 @@ def main() -> None:
         decision = decide(client, name, results, winner)
         doc = metrics_document(results, decision, labels)
         write_json_atomically(doc, paths.METRICS)
+        write_json_atomically(summary_metrics_document(doc, decision), paths.SUMMARY_METRICS)
         write_json_atomically(promotion_document(decision, results, cfg), paths.PROMOTION)
         card_for = next(r for r in results if r.library == winner)
         write_text_atomically(
@@ -90,6 +98,6 @@ def main() -> None:
         mlflow.set_tags({"winner": winner, "decision": decision.alias, "winner_version": str(decision.winner_version)})
         mlflow.log_artifacts(str(paths.EVALUATE_FIGURES), "figures")
         mlflow.log_artifacts(str(paths.ROC), "plots/roc")
-        for path in (paths.METRICS, paths.PROMOTION, paths.MODEL_CARD):
+        for path in (paths.METRICS, paths.SUMMARY_METRICS, paths.PROMOTION, paths.MODEL_CARD):
             mlflow.log_artifact(str(path))
     print(decision.message)

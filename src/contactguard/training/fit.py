@@ -94,7 +94,7 @@ def fit_model(params: StageParams, library: str, data: OfflineData, report: dict
         seed=params.seed,
         data_hash=data.data_hash,
         n_train=int(len(data.y)),
-        fit_time_s=fit_time,
+        fit_time_s=None,  # a timing, not a property of the model: MLflow and the return value only
         onnx_file=ONNX_FILE,
         onnx_max_abs_diff=max_diff,
         onnx_parity_atol=PARITY_ATOL,
@@ -112,7 +112,8 @@ def fit_model(params: StageParams, library: str, data: OfflineData, report: dict
         },
     )
     written = write_model(target, onnx_model.SerializeToString(), metadata, native=learner.save)
-    return learner, written.to_dict()
+    # the same data and params write the same folder (dvc.lock unchanged); this run's fit time rides along
+    return learner, written.to_dict() | {"fit_time_s": fit_time}
 
 
 def train(params: StageParams, library: str, data: OfflineData, log_mlflow: bool = True, report_path: Path | None = None) -> dict[str, Any]:
