@@ -37,9 +37,9 @@ stages:
       # persist: a failed run leaves the last good output in place (writes are atomic)
       - data/raw/sim:
           persist: true
-    metrics:
       - reports/simulate.json:
           cache: false
+          persist: true
 
   ingest:
     cmd: contactguard stage ingest
@@ -79,9 +79,9 @@ stages:
     outs:
       - data/interim:
           persist: true
-    metrics:
       - reports/ingest.json:
           cache: false
+          persist: true
 
   label:
     cmd: contactguard stage label
@@ -114,9 +114,9 @@ stages:
     outs:
       - data/labels:
           persist: true
-    metrics:
       - reports/label.json:
           cache: false
+          persist: true
     plots:
       - reports/figures/labels.png:
           cache: false
@@ -156,11 +156,13 @@ stages:
           persist: true
       - reports/coverage.md:
           cache: false
-    metrics:
+          persist: true
       - reports/align.json:
           cache: false
+          persist: true
       - reports/coverage.json:
           cache: false
+          persist: true
 
   tune:
     matrix:
@@ -196,20 +198,20 @@ stages:
       - cv
       - tune
       - model
-    metrics:
+    outs:
       - reports/tune/${item.library}.json:
           cache: false
-    outs:
+          persist: true
       - reports/tune/${item.library}.md:
           cache: false
-    plots:
+          persist: true
+      # drawn by the top-level "Learning curves" plots below; the PNG is MLflow's copy
       - reports/plots/tune/${item.library}_learning_curves.csv:
           cache: false
-          x: iteration
-          x_label: boosting iteration
-          y_label: held-out log-loss
+          persist: true
       - reports/plots/tune/${item.library}_learning_curves.png:
           cache: false
+          persist: true
 
   tune_table:
     # every library's tune report side by side; the deps are the reports of
@@ -246,6 +248,7 @@ stages:
     outs:
       - reports/tune/table.md:
           cache: false
+          persist: true
 
   train:
     matrix:
@@ -321,24 +324,47 @@ stages:
     outs:
       - reports/promotion.json:
           cache: false
+          persist: true
       - reports/model_card.md:
           cache: false
-    metrics:
+          persist: true
       - reports/metrics.json:
           cache: false
-    plots:
+          persist: true
+      # drawn by the top-level "ROC" plot below
       - reports/plots/evaluate/roc:
           cache: false
-          template: simple
-          x: fpr
-          y: tpr
-          x_label: false positive rate
-          y_label: true positive rate
-      - reports/figures/evaluate
+          persist: true
+      # PNGs (also in MLflow); the top-level plots below show all but roc.png, which the ROC plot draws
+      - reports/figures/evaluate:
+          persist: true
+    # the only DVC metrics file: what `dvc exp show` compares (README, "Configuration")
+    metrics:
+      - reports/summary_metrics.json:
+          cache: false
+          persist: true
 
-# Learning curves like the paper's Fig. 3: held-out log-loss against boosting iteration
-# (`dvc plots show`). One per library; a library left out of model.libraries has none.
+# `dvc plots show`: each figure once (docs/architecture.md, "Plots"). Learning curves like the
+# paper's Fig. 3: held-out log-loss against boosting iteration, one per library (a library
+# left out of model.libraries has none); the unseen sessions' ROC, every library in one;
+# evaluate's PNG figures; the label stage's labels.png is declared in its stage.
 plots:
+  - ROC on the unseen sessions:
+      template: simple
+      x: fpr
+      x_label: false positive rate
+      y_label: true positive rate
+      y:
+        reports/plots/evaluate/roc/sklearn_gbm.json: tpr
+        reports/plots/evaluate/roc/sklearn_hist.json: tpr
+        reports/plots/evaluate/roc/xgboost.json: tpr
+        reports/plots/evaluate/roc/lightgbm.json: tpr
+  - reports/figures/evaluate/confusion.png
+  - reports/figures/evaluate/per_kind.png
+  - reports/figures/evaluate/timeline_sklearn_gbm.png
+  - reports/figures/evaluate/timeline_sklearn_hist.png
+  - reports/figures/evaluate/timeline_xgboost.png
+  - reports/figures/evaluate/timeline_lightgbm.png
   - Learning curves sklearn_gbm:
       template: linear
       x: iteration

@@ -134,7 +134,7 @@ SUMMARY_KEYS = {
     "fa_min": ("overall.false_alarms_per_min", 3),
     "missed": ("overall.missed_share", 4),
     "p95_ms": ("overall.latency_p95_ms", 1),
-    "fit_s": ("fit_time_s", 1),
+    "fit_s": ("fit_time_s", 3),  # seconds a fit in tuning
 }
 """Short key -> (path in the library's entry of reports/metrics.json, decimals kept)."""
 
