@@ -63,6 +63,15 @@ def test_winner_becomes_champion_a_failing_winner_only_candidate(
     assert "balanced_accuracy_ci95" not in abs_  # one session: nothing to resample
     assert (good["winner"], good["champion"], good["gates_passed"], noise["gates_passed"]) == (1, 1, 1, 0)
     assert promo["alias"] == "champion" and promo["winner"] == "sklearn_gbm"
+    # DVC's one metrics file: the champion, the winner's headline figures, every library's
+    # unseen balanced accuracy; short keys, the same numbers as metrics.json
+    summary = json.loads((root / "reports/summary_metrics.json").read_text())
+    assert set(summary) == {"champion", "winner", "cv", "bacc", "fa_min", "missed", "p95_ms", "fit_s", "gbm", "hist"}
+    assert (summary["champion"], summary["winner"]) == ("gbm", "gbm")
+    assert summary["cv"] == 0.9 and summary["bacc"] == round(o["balanced_accuracy"], 4)
+    assert summary["missed"] == 0.0 and summary["p95_ms"] == round(o["latency_p95_ms"], 1)
+    assert summary["fa_min"] == round(o["false_alarms_per_min"], 3)
+    assert summary["hist"] == {"bacc": round(noise["overall"]["balanced_accuracy"], 4)}
 
     client = registry.connect(registry_uri)
     champion = registry.alias_version(client, NAME, "champion")
@@ -95,6 +104,8 @@ def test_winner_becomes_champion_a_failing_winner_only_candidate(
     assert promo2["alias"] == "candidate" and promo2["gate_failures"][0].startswith("balanced accuracy")
     assert registry.alias_version(client, NAME, "champion") == champion
     assert registry.alias_version(client, NAME, "candidate") == str(metrics2["sklearn_hist"]["version"])
+    summary2 = json.loads((root / "reports/summary_metrics.json").read_text())
+    assert (summary2["champion"], summary2["winner"], summary2["cv"]) == ("gbm", "hist", 0.99)  # the champion stays
     # the unchanged models were not registered again
     assert metrics2["sklearn_gbm"]["version"] == good["version"] and len(registry.list_versions(client, NAME)) == 2
     assert [e["version"] for e in registry.history(client, NAME)] == [champion]

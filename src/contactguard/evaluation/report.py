@@ -134,30 +134,42 @@ SUMMARY_KEYS = {
     "fa_min": ("overall.false_alarms_per_min", 3),
     "missed": ("overall.missed_share", 4),
     "p95_ms": ("overall.latency_p95_ms", 1),
-    "fit_s": ("fit_time_s", 3),  # seconds a fit in tuning
+    "fit_s": ("fit_time_s", 3),  # seconds a fit of the chosen configuration took in tuning
 }
 """Short key -> (path in the library's entry of reports/metrics.json, decimals kept)."""
 
+PER_LIBRARY_KEYS = ("bacc",)
+"""The figures given for every library; the winner has all of :data:`SUMMARY_KEYS`. Six
+figures for four libraries would be 24 columns, and ``dvc exp show`` would no longer fit
+a 200-column terminal beside an experiment's name and changed params; every figure of
+every library stays in reports/metrics.json (``contactguard summary``)."""
+
 
 def summary_metrics_document(doc: dict[str, Any], decision: Decision) -> dict[str, Any]:
-    """reports/summary_metrics.json, the only DVC metrics file: per library (short name) the
-    figures of :data:`SUMMARY_KEYS`, rounded, and which library is champion (``none``)
-    and which won. Built from :func:`metrics_document`'s output, so both say the same."""
-    out: dict[str, Any] = {
-        "champion": SHORT_NAMES.get(decision.champion_library or "", decision.champion_library or "none"),
-        "winner": SHORT_NAMES.get(decision.winner, decision.winner),
-    }
-    for library, entry in doc.items():
-        if "cv_score" not in entry:  # vision_labels, registry
-            continue
-        row: dict[str, Any] = {}
-        for key, (path, decimals) in SUMMARY_KEYS.items():
+    """reports/summary_metrics.json, the only DVC metrics file: which library is champion
+    (``none``) and which won this run; the winner's figures of :data:`SUMMARY_KEYS`; and
+    per library (short name) those of :data:`PER_LIBRARY_KEYS`. Rounded; built from
+    :func:`metrics_document`'s output, so both say the same."""
+
+    def figures(entry: dict[str, Any], keys: tuple[str, ...]) -> dict[str, float]:
+        row: dict[str, float] = {}
+        for key in keys:
+            path, decimals = SUMMARY_KEYS[key]
             value: Any = entry
             for part in path.split("."):
                 value = value.get(part) if isinstance(value, dict) else None
             if isinstance(value, (int, float)):
                 row[key] = round(float(value), decimals)
-        out[SHORT_NAMES.get(library, library)] = row
+        return row
+
+    out: dict[str, Any] = {
+        "champion": SHORT_NAMES.get(decision.champion_library or "", decision.champion_library or "none"),
+        "winner": SHORT_NAMES.get(decision.winner, decision.winner),
+    }
+    out |= figures(doc.get(decision.winner, {}), tuple(SUMMARY_KEYS))
+    for library, entry in doc.items():
+        if isinstance(entry, dict) and "cv_score" in entry:  # not vision_labels, registry
+            out[SHORT_NAMES.get(library, library)] = figures(entry, PER_LIBRARY_KEYS)
     return out
 
 
