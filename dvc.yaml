@@ -344,7 +344,7 @@ stages:
           cache: false
           persist: true
 
-# `dvc plots show`: each figure once (docs/architecture.md, "Plots"). Learning curves like the
+# `dvc plots show`: each figure once, drawn with no network (README, "Configuration"). Learning curves like the
 # paper's Fig. 3: held-out log-loss against boosting iteration, one per library (a library
 # left out of model.libraries has none); the unseen sessions' ROC, every library in one;
 # evaluate's PNG figures; the label stage's labels.png is declared in its stage.
