@@ -55,6 +55,45 @@ def write_json_atomically(obj: Any, path: str | os.PathLike[str]) -> Path:
     return Path(path)
 
 
+TIMING_KEYS = frozenset(
+    {"wall_s", "solve_s", "render_s", "write_s", "elapsed_s", "labelling_time_s",
+     "solves_per_s", "mb_per_s", "messages_per_s", "frames_per_s"}
+)
+"""Report fields that time this run on this machine: they differ between two runs of the
+same data, so they stay out of the reports git tracks (see :func:`write_report_atomically`)."""
+
+
+def split_timings(obj: Any) -> tuple[Any, Any]:
+    """``obj`` without the fields named in :data:`TIMING_KEYS` (at any depth), and those
+    fields alone in the same nesting (None where there are none)."""
+    if isinstance(obj, dict):
+        kept: dict[str, Any] = {}
+        times: dict[str, Any] = {}
+        for key, value in obj.items():
+            if key in TIMING_KEYS:
+                times[key] = value
+                continue
+            kept[key], sub = split_timings(value)
+            if sub is not None:
+                times[key] = sub
+        return kept, times or None
+    if isinstance(obj, list):
+        parts = [split_timings(v) for v in obj]
+        subs = [t for _, t in parts]
+        return [k for k, _ in parts], subs if any(t is not None for t in subs) else None
+    return obj, None
+
+
+def write_report_atomically(report: dict[str, Any], path: str | os.PathLike[str], timings_dir: str | os.PathLike[str]) -> Path:
+    """Write ``report`` to ``path`` without its timings, and the timings to
+    ``timings_dir/<name>`` (gitignored, not a DVC output): rerunning a stage on the same
+    data leaves the report, and so git and dvc.lock, as they were. MLflow keeps the timings too."""
+    kept, times = split_timings(report)
+    target = write_json_atomically(kept, path)
+    write_json_atomically(times or {}, Path(timings_dir) / Path(path).name)
+    return target
+
+
 def write_text_atomically(text: str, path: str | os.PathLike[str]) -> Path:
     with atomic_path(path) as tmp:
         tmp.write_text(text)

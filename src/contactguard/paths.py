@@ -47,6 +47,7 @@ ALIGN_REPORT = REPORTS / "align.json"
 COVERAGE_JSON = REPORTS / "coverage.json"  # free and contact seconds per bin of bend (align)
 COVERAGE_MD = REPORTS / "coverage.md"
 SIMULATE_REPORT = REPORTS / "simulate.json"
+TIMINGS = REPORTS / "timings"  # wall times and rates of the last run of each stage (gitignored; also in MLflow)
 METRICS = REPORTS / "metrics.json"  # every figure of evaluate, nested numbers only (a plain output)
 SUMMARY_METRICS = REPORTS / "summary_metrics.json"  # DVC's only metrics file: what dvc exp show compares
 PROMOTION = REPORTS / "promotion.json"  # the registry decision, in words

@@ -231,7 +231,9 @@ def test_simulate_stage_writes_data_report_and_mlflow_run(in_tmp_project: Path) 
     assert files == ["sim-offline-abs-free0.mcap", "sim-offline-abs-p0.mcap", "sim-offline-abs-probe0.mcap", "sim-unseen-foam-0.mcap"]
     report = json.loads((in_tmp_project / "reports/simulate.json").read_text())
     assert report["offline_samples"] == 600 and report["unseen_samples"] == 200
-    assert "foam" in report["unseen"] and report["wall_s"] > 0
+    assert "foam" in report["unseen"] and "wall_s" not in report and "solve_s" not in report["sessions"][0]
+    timings = json.loads((in_tmp_project / "reports/timings/simulate.json").read_text())
+    assert timings["wall_s"] > 0 and timings["sessions"][0]["solve_s"] >= 0
 
     import mlflow
 

@@ -172,6 +172,13 @@ def test_stage_writes_tables_and_report_and_a_failing_run_leaves_them_intact(in_
     report = json.loads(report_path.read_text())
     assert report["n_sessions"] == 2 and report["n_fbg"] == 400 and report["n_frames"] == 120
     before, report_before = _digest(interim), report_path.read_text()
+    # the run's timings are beside it (gitignored), not in it
+    timings = json.loads((in_tmp_project / "reports" / "timings" / "ingest.json").read_text())
+    assert timings["elapsed_s"] >= 0 and "elapsed_s" not in report and "mb_per_s" not in report
+
+    # when it runs again on the same recordings: the same tables and the same report, byte for byte
+    stage.main()
+    assert _digest(interim) == before and report_path.read_text() == report_before
 
     # given a third recording that is not MCAP at all
     (lab / "c.mcap").write_bytes(b"PK\x03\x04 a zip file")

@@ -110,7 +110,8 @@ def test_label_stage_writes_labels_report_figure_and_logs(in_tmp_project: Path, 
     report = json.loads((in_tmp_project / "reports/label.json").read_text())
     assert len(labels) == report["frames"] == len(session.frames)
     assert report["agreement_with_ground_truth"] >= 0.95
-    assert report["frames_per_s"] > 0 and "lag_frames" in report
+    assert "frames_per_s" not in report and "lag_frames" in report  # the rate is a timing: beside it
+    assert json.loads((in_tmp_project / "reports/timings/label.json").read_text())["frames_per_s"] > 0
     assert (in_tmp_project / "reports/figures/labels.png").stat().st_size > 10_000
     run = mlflow.search_runs(experiment_names=["contactguard"], output_format="list")[0]
     assert run.data.metrics["agreement_with_ground_truth"] == pytest.approx(report["agreement_with_ground_truth"])

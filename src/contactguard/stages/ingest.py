@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from contactguard import paths
 from contactguard.config import load_params
-from contactguard.io import atomic_path, write_json_atomically
+from contactguard.io import atomic_path, write_report_atomically
 from contactguard.recordings.ingest import ingest
 from contactguard.tracking.runs import stage_run
 
@@ -22,7 +22,7 @@ def main() -> None:
 
         with atomic_path(paths.INTERIM) as staged:
             report = ingest(source, staged)
-        write_json_atomically(report, paths.INGEST_REPORT)
+        write_report_atomically(report, paths.INGEST_REPORT, paths.TIMINGS)
         mlflow.log_metrics(
             {
                 k: float(report[k])

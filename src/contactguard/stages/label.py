@@ -15,7 +15,7 @@ import pandas as pd
 from contactguard import paths
 from contactguard.config import load_params
 from contactguard.errors import RecordingError
-from contactguard.io import write_json_atomically, write_table_atomically
+from contactguard.io import write_report_atomically, write_table_atomically
 from contactguard.recordings.sessions_table import read_sessions
 
 FIGURE = paths.FIGURES / "labels.png"
@@ -62,7 +62,7 @@ def run(params: Any, *, progress: bool | None = None, log_mlflow: bool = True) -
         **quality,
         "figure": str(figure) if figure else None,
     }
-    write_json_atomically(report, paths.LABEL_REPORT)
+    write_report_atomically(report, paths.LABEL_REPORT, paths.TIMINGS)
     if log_mlflow:
         _log(params, report, figure)
     return report

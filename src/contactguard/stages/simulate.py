@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from contactguard import paths
 from contactguard.config import load_params
-from contactguard.io import atomic_path, write_json_atomically
+from contactguard.io import atomic_path, write_report_atomically
 
 
 def main() -> None:
@@ -21,7 +21,7 @@ def main() -> None:
         with atomic_path(paths.RAW_SIM) as staged:
             staged.mkdir()
             summary = generate(cfg, staged, "mcap")
-        write_json_atomically(summary, paths.SIMULATE_REPORT)
+        write_report_atomically(summary, paths.SIMULATE_REPORT, paths.TIMINGS)
         metrics = {
             "offline_samples": summary["offline_samples"],
             "unseen_samples": summary["unseen_samples"],
