@@ -47,6 +47,11 @@ class Params(Section):
 
 
 FIX_IN_CONF = "fix it in conf/ and run 'contactguard config compose'"
+FIX_IN_EXPERIMENT = (
+    "fix the override (dvc exp run -S {key}=...) and run it again; params.yaml keeps the refused value "
+    "until 'git restore params.yaml' (or 'contactguard config compose')"
+)
+"""The hint when ``dvc exp run`` (DVC_EXP_NAME set) composed params.yaml with -S overrides."""
 SectionT = TypeVar("SectionT", bound=BaseModel)
 
 
@@ -65,15 +70,18 @@ def format_error(err: ValidationError, source: str, fix: str = FIX_IN_CONF) -> s
         shown = "" if isinstance(got, (dict, list)) else f" (got {got!r})"
         what = f"{first['msg']}{shown}"
     more = f" (and {len(err.errors()) - 1} more)" if len(err.errors()) > 1 else ""
-    return f"{source}: {key} {what}{more}; {fix}"
+    return f"{source}: {key} {what}{more}; {fix.replace('{key}', key)}"
 
 
-def params_from_dict(data: dict[str, Any], source: str = "params") -> Params:
-    """Validate a plain dict (parsed params.yaml or a composed config)."""
+def params_from_dict(data: dict[str, Any], source: str = "params", fix: str | None = None) -> Params:
+    """Validate a plain dict (parsed params.yaml or a composed config); ``fix`` is the
+    hint (default: edit conf/, or the -S override under ``dvc exp run``)."""
+    if fix is None:
+        fix = FIX_IN_EXPERIMENT if os.environ.get("DVC_EXP_NAME") else FIX_IN_CONF
     try:
         return Params.model_validate(data)
     except ValidationError as err:
-        raise ConfigError(format_error(err, source)) from None
+        raise ConfigError(format_error(err, source, fix)) from None
 
 
 def with_overrides(
@@ -124,9 +132,38 @@ def compose(overrides: list[str] | None = None, conf_dir: str | os.PathLike[str]
             cfg = hydra_compose(config_name="config", overrides=list(overrides or []))
         data = OmegaConf.to_container(cfg, resolve=True)
     except (HydraException, OmegaConfBaseException) as err:
-        raise ConfigError(f"{conf_dir}: cannot compose: {str(err).splitlines()[0]}") from None
+        first = str(err).splitlines()[0]
+        raise ConfigError(f"{conf_dir}: cannot compose: {first}{_did_you_mean(first, conf_dir)}") from None
     assert isinstance(data, dict)
     return data  # type: ignore[return-value]
+
+
+def leaf_keys(data: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """Dotted key -> value for every leaf of a nested mapping."""
+    out: dict[str, Any] = {}
+    for k, v in data.items():
+        if isinstance(v, Mapping) and v:
+            out |= leaf_keys(v, f"{prefix}{k}.")
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def _did_you_mean(message: str, conf_dir: str | os.PathLike[str]) -> str:
+    """' (did you mean sim.placements?)' for Hydra's "Could not override 'sim.placments'"."""
+    import difflib
+    import re
+
+    found = re.search(r"override '([^']+)'", message)
+    if not found:
+        return ""
+    try:
+        keys = list(leaf_keys(compose(None, conf_dir)))
+    except ConfigError:
+        return ""
+    keys += sorted({k.rsplit(".", 1)[0] for k in keys if "." in k})  # a section is a key too
+    close = difflib.get_close_matches(found.group(1).lstrip("+~"), keys, n=1, cutoff=0.75)
+    return f" (did you mean {close[0]}?)" if close else ""
 
 
 def write_params(

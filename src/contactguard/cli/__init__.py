@@ -9,6 +9,8 @@ every user error is printed as one line by :func:`main`.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import importlib
 import sys
 from typing import Annotated
@@ -55,18 +57,61 @@ def config_compose(
     typer.echo(f"wrote {path}")
 
 
+GO_BACK = "git restore params.yaml dvc.lock reports/ && dvc checkout"
+"""How to return the workspace to the committed baseline after ``dvc exp run`` (README, "Configuration")."""
+
+
+def experiment_in_workspace(root: Path = Path(".")) -> bool:
+    """True when params.yaml differs from git's HEAD while conf/ does not: what ``dvc exp run -S``
+    leaves (it composes params.yaml with the overrides and applies its results to the workspace)."""
+    import subprocess
+
+    def changed(path: str) -> bool | None:
+        try:
+            done = subprocess.run(["git", "diff", "--quiet", "HEAD", "--", path], cwd=root, capture_output=True, timeout=30)
+        except (OSError, subprocess.TimeoutExpired):
+            return None
+        return {0: False, 1: True}.get(done.returncode)
+
+    return changed("params.yaml") is True and changed("conf") is False
+
+
 @config_app.command("check")
-def config_check() -> None:
-    """Fail when params.yaml differs from the composition of conf/ or does not validate."""
+def config_check(
+    overrides: Annotated[
+        list[str] | None, typer.Argument(help="overrides to try as 'dvc exp run -S' would, e.g. sim.placements=8")
+    ] = None,
+) -> None:
+    """Say whether params.yaml is the composition of conf/ and validates; with OVERRIDES,
+    whether conf/ composed with them validates (before a 'dvc exp run -S')."""
     import yaml
 
     from contactguard import paths
-    from contactguard.config import compose, load_params
+    from contactguard.config import compose, leaf_keys, load_params, params_from_dict
 
+    if overrides:
+        shown = " ".join(overrides)
+        params_from_dict(compose(overrides), f"conf/ with {shown}", fix="fix the override")
+        typer.echo(f"conf/ with {shown} composes and validates: dvc exp run " + " ".join(f"-S '{o}'" for o in overrides))
+        return
     load_params()
-    if yaml.safe_load(paths.PARAMS.read_text()) != compose():
-        raise ContactguardError("params.yaml differs from conf/; run 'contactguard config compose'")
-    typer.echo("params.yaml matches conf/")
+    here, composed = leaf_keys(yaml.safe_load(paths.PARAMS.read_text())), leaf_keys(compose())
+    if here == composed:
+        typer.echo("params.yaml matches conf/")
+        return
+    differ = sorted(k for k in here.keys() | composed.keys() if here.get(k, "(none)") != composed.get(k, "(none)"))
+    listed = ", ".join(f"{k}: {here.get(k, '(none)')!r} (conf/ {composed.get(k, '(none)')!r})" for k in differ[:3])
+    listed += f" and {len(differ) - 3} more" if len(differ) > 3 else ""
+    if experiment_in_workspace():
+        raise ContactguardError(
+            f"params.yaml holds an experiment's params, not conf/'s ({listed}): 'dvc exp run -S' applied its "
+            f"results to the workspace. Go back to the commit with '{GO_BACK}', or keep them: set them in conf/ "
+            "and run 'contactguard config compose'"
+        )
+    raise ContactguardError(
+        f"params.yaml differs from conf/ ({listed}); run 'contactguard config compose' "
+        f"(after a 'dvc exp run -S', '{GO_BACK}' goes back to the commit)"
+    )
 
 
 from contactguard.cli import online, registry, simulate, summary  # noqa: E402 (they register on app)
