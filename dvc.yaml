@@ -120,6 +120,7 @@ stages:
     plots:
       - reports/figures/labels.png:
           cache: false
+          persist: true
 
   align:
     cmd: contactguard stage align

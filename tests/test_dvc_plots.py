@@ -129,3 +129,28 @@ def test_every_figure_is_drawn_once(page: tuple[Page, str, dict, list]) -> None:
     shown = [Path(src).name.removeprefix("workspace_") for src in parsed.images]
     assert sorted(shown) == sorted({p.replace("/", "_") for p in images}) and len(shown) == len(set(shown))
     assert not any(name.endswith(("_learning_curves.png", "roc.png")) for name in shown)
+
+
+def test_every_output_survives_a_failed_run() -> None:
+    """DVC deletes a stage's outputs before running it unless they persist; the stages write
+    atomically, so a refused run (a bad -S value, a broken recording) leaves the last good
+    reports, data and models in place."""
+    dvc = yaml.safe_load((ROOT / "dvc.yaml").read_text())
+    for name, stage in dvc["stages"].items():
+        for kind in ("outs", "metrics", "plots"):
+            for entry in stage.get(kind, []):
+                path, props = (entry, {}) if isinstance(entry, str) else next(iter(entry.items()))
+                assert props.get("persist") is True, f"{name}: {path} is removed before the stage runs"
+
+
+def test_dvc_keeps_a_persistent_output_when_the_stage_fails(tmp_path: Path) -> None:
+    dvc = shutil.which("dvc") or str(Path(sys.executable).with_name("dvc"))
+    subprocess.run([dvc, "init", "--no-scm", "-q"], cwd=tmp_path, check=True)
+    (tmp_path / "report.json").write_text('{"good": 1}\n')
+    (tmp_path / "dvc.yaml").write_text(
+        "stages:\n  s:\n    cmd: python -c \"import sys; sys.exit(2)\"\n"
+        "    outs:\n      - report.json:\n          cache: false\n          persist: true\n"
+    )
+    done = subprocess.run([dvc, "repro", "-q"], cwd=tmp_path, capture_output=True, text=True)
+    assert done.returncode != 0
+    assert (tmp_path / "report.json").read_text() == '{"good": 1}\n'
