@@ -53,6 +53,15 @@ if [ -z "${VENV:-}" ]; then
   . .venv/bin/activate
 fi
 
+if [ -z "${SKIP_PIPELINE:-}" ]; then
+  step "make run (the whole pipeline from nothing)"
+  start=$(date +%s)
+  if run "${MAKE_RUN[@]}"; then ok "make run in $(( $(date +%s) - start )) s"; else fail "make run"; fi
+  expect_in_log "champion"
+  clean_tree "after make run"
+
+fi
+
 step "contactguard config check (params.yaml is conf/ composed)"
 if run contactguard config check; then expect_in_log "params.yaml matches conf/"; else fail "config check on a fresh clone"; fi
 
@@ -64,6 +73,7 @@ expect_in_log "dvc exp run -S sim.placements="
 [ "$(reports_digest)" = "$before" ] && ok "reports/ intact" || fail "reports/ changed by a refused run"
 grep -q "placements: -1" params.yaml && ok "params.yaml keeps -1, as the README says" || fail "params.yaml no longer holds -1 (update the README)"
 run git restore params.yaml && run contactguard config check && ok "git restore params.yaml: back to conf/" || fail "after git restore params.yaml"
+clean_tree "after the refused experiment and git restore params.yaml"
 
 step "a mistyped key: contactguard config check sim.placments=3"
 if run contactguard config check sim.placments=3; then fail "the typo composed"; else expect_in_log "did you mean sim.placements?"; fi
@@ -71,12 +81,6 @@ step "contactguard config check sim.placements=8"
 if run contactguard config check sim.placements=8; then expect_in_log "composes and validates"; else fail "a valid override refused"; fi
 
 if [ -z "${SKIP_PIPELINE:-}" ]; then
-  step "make run (the whole pipeline from nothing)"
-  start=$(date +%s)
-  if run "${MAKE_RUN[@]}"; then ok "make run in $(( $(date +%s) - start )) s"; else fail "make run"; fi
-  expect_in_log "champion"
-  clean_tree "after make run"
-
   step "dvc plots show (offline, each figure once)"
   if run dvc plots show; then
     python - <<'PY' && ok "no script from the network, no figure twice" || fail "dvc_plots/index.html"
