@@ -93,8 +93,8 @@ def run_metrics(r: LibraryResult) -> dict[str, float]:
     """The few metrics of a library's evaluate run: ``unseen.<key>`` of :data:`LOGGED`, the CV score, the fit time."""
     overall = numeric_metrics(r.evaluation.metrics["overall"])
     out = {f"unseen.{k}": overall[k] for k in LOGGED if k in overall} | {"cv_score": float(r.cv.mean)}
-    fit = r.metadata.get("fit_time_s")
-    if isinstance(fit, (int, float)) and np.isfinite(fit):
+    fit = r.fit_time_s
+    if fit is not None and np.isfinite(fit):
         out["fit_time_s"] = float(fit)
     return out
 
@@ -150,7 +150,7 @@ def version_description(
         lines.append(f"| {label} | {v} | {ci} | {o} |")
     lines += [
         "",
-        f"CV ({r.cv.select_by}) {r.cv.mean:.4f}; fit {r.metadata.get('fit_time_s', float('nan')):.1f} s; "
+        f"CV ({r.cv.select_by}) {r.cv.mean:.4f}; fit {r.fit_time_s if r.fit_time_s is not None else float('nan'):.2f} s in tuning; "
         f"hysteresis on {th.get('on')} off {th.get('off')} hold {th.get('min_hold_s')} s.",
         "Gates on the unseen sessions: " + ("passed." if not r.failures else f"failed: {'; '.join(r.failures)}."),
         "Gates out of fold: " + ("passed." if not r.cv_failures else f"failed: {'; '.join(r.cv_failures)}."),

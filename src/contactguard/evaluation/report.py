@@ -1,9 +1,9 @@
-"""reports/metrics.json (numbers only, for DVC), reports/promotion.json (the
+"""reports/metrics.json (every figure, numbers only), reports/summary_metrics.json
+(the few figures people compare: DVC's metrics file), reports/promotion.json (the
 registry decision in words) and the model card."""
 
 from __future__ import annotations
 
-import datetime as dt
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -32,6 +32,16 @@ class LibraryResult:
     @property
     def library(self) -> str:
         return self.evaluation.library
+
+    @property
+    def fit_time_s(self) -> float | None:
+        """Seconds one fit of the chosen configuration took in tuning (reports/tune/<library>.json):
+        the figure to compare libraries by. The train stage's own fit time is a per-run timing
+        (MLflow only), so that retraining the same data writes the same model folder."""
+        value = (self.cv.report.get("chosen") or {}).get("fit_time_s")
+        if value is None:
+            value = self.metadata.get("fit_time_s")
+        return float(value) if isinstance(value, (int, float)) else None
 
 
 @dataclass
@@ -102,7 +112,7 @@ def metrics_document(
         entry: dict[str, Any] = {
             "cv_score": r.cv.mean,
             "cv_std": r.cv.std if r.cv.std is not None else math.nan,
-            "fit_time_s": float(r.metadata.get("fit_time_s", math.nan)),
+            "fit_time_s": r.fit_time_s if r.fit_time_s is not None else math.nan,
             "thresholds": r.evaluation.thresholds.to_dict(),
             "gates_passed": not r.failures,
             "cv_gates_passed": not r.cv_failures,
@@ -123,6 +133,54 @@ def metrics_document(
         "winner_is_champion": decision.winner_version is not None and decision.winner_version == decision.champion_version,
     }
     return _clean(doc)
+
+
+SHORT_NAMES = {"sklearn_gbm": "gbm", "sklearn_hist": "hist", "xgboost": "xgb", "lightgbm": "lgbm"}
+"""The libraries' names in reports/summary_metrics.json, short so that ``dvc exp show`` stays narrow."""
+
+SUMMARY_KEYS = {
+    "cv": ("cv_score", 4),  # grouped CV score on the offline sessions (the selection rule)
+    "bacc": ("overall.balanced_accuracy", 4),  # on the unseen sessions
+    "fa_min": ("overall.false_alarms_per_min", 3),
+    "missed": ("overall.missed_share", 4),
+    "p95_ms": ("overall.latency_p95_ms", 1),
+    "fit_s": ("fit_time_s", 3),  # seconds a fit of the chosen configuration took in tuning
+}
+"""Short key -> (path in the library's entry of reports/metrics.json, decimals kept)."""
+
+PER_LIBRARY_KEYS = ("bacc",)
+"""The figures given for every library; the winner has all of :data:`SUMMARY_KEYS`. Six
+figures for four libraries would be 24 columns, and ``dvc exp show`` would no longer fit
+a 200-column terminal beside an experiment's name and changed params; every figure of
+every library stays in reports/metrics.json (``contactguard summary``)."""
+
+
+def summary_metrics_document(doc: dict[str, Any], decision: Decision) -> dict[str, Any]:
+    """reports/summary_metrics.json, the only DVC metrics file: which library is champion
+    (``none``) and which won this run; the winner's figures of :data:`SUMMARY_KEYS`; and
+    per library (short name) those of :data:`PER_LIBRARY_KEYS`. Rounded; built from
+    :func:`metrics_document`'s output, so both say the same."""
+
+    def figures(entry: dict[str, Any], keys: tuple[str, ...]) -> dict[str, float]:
+        row: dict[str, float] = {}
+        for key in keys:
+            path, decimals = SUMMARY_KEYS[key]
+            value: Any = entry
+            for part in path.split("."):
+                value = value.get(part) if isinstance(value, dict) else None
+            if isinstance(value, (int, float)):
+                row[key] = round(float(value), decimals)
+        return row
+
+    out: dict[str, Any] = {
+        "champion": SHORT_NAMES.get(decision.champion_library or "", decision.champion_library or "none"),
+        "winner": SHORT_NAMES.get(decision.winner, decision.winner),
+    }
+    out |= figures(doc.get(decision.winner, {}), tuple(SUMMARY_KEYS))
+    for library, entry in doc.items():
+        if isinstance(entry, dict) and "cv_score" in entry:  # not vision_labels, registry
+            out[SHORT_NAMES.get(library, library)] = figures(entry, PER_LIBRARY_KEYS)
+    return out
 
 
 def promotion_document(decision: Decision, results: list[LibraryResult], cfg: EvaluateConfig) -> dict[str, Any]:
@@ -257,7 +315,6 @@ def model_card(
     status = decision.alias if result.library == decision.winner else "not selected"
     if status == "none":
         status = "winner, not promoted"
-    now = dt.datetime.now(dt.UTC).isoformat(timespec="seconds")
     channels = list(meta.get("channel_names") or (dataset or {}).get("channel_names") or [])
     features = list(meta.get("feature_columns", []))
     n_train = f"{meta['n_train']} samples, " if "n_train" in meta else ""
@@ -266,7 +323,7 @@ def model_card(
         "",
         f"Status: **{status}**. {decision.message}.",
         "",
-        f"Generated by the evaluate stage at {now} from git commit `{git_commit or 'unknown'}`; "
+        f"Generated by the evaluate stage from git commit `{git_commit or 'unknown'}`; "
         f"load it with `models:/{decision.registered_model}/{result.version}`"
         + (f" or `models:/{decision.registered_model}@champion`." if status == "champion" else "."),
         "",
@@ -293,7 +350,7 @@ def model_card(
         "",
         "## Model",
         "",
-        f"Library `{result.library}`, fit in {_f(meta.get('fit_time_s'), '.1f')} s. Parameters:",
+        f"Library `{result.library}`, {_f(result.fit_time_s, '.2f')} s a fit in tuning. Parameters:",
         "",
         *_table(["parameter", "value"], [[str(k), f"`{v}`"] for k, v in sorted((meta.get("params") or {}).items())]),
         "",
@@ -357,7 +414,7 @@ def model_card(
         *_table(
             [
                 "library", "version", f"CV ({result.cv.select_by})", "out-of-fold false alarms/min",
-                "bal. acc.", "latency p95 (ms)", "false alarms/min", "fit (s)", "gates",
+                "bal. acc.", "latency p95 (ms)", "false alarms/min", "fit in tuning (s)", "gates",
             ],
             [
                 [
@@ -368,7 +425,7 @@ def model_card(
                     _cell(r.evaluation.metrics["overall"], "balanced_accuracy", ".3f"),
                     _cell(r.evaluation.metrics["overall"], "latency_p95_ms", ".0f"),
                     _cell(r.evaluation.metrics["overall"], "false_alarms_per_min", ".2f"),
-                    _f(r.metadata.get("fit_time_s"), ".1f"),
+                    _f(r.fit_time_s, ".2f"),
                     "pass" if not r.failures else "fail: " + "; ".join(r.failures),
                 ]
                 for r in results
