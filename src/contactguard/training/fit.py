@@ -122,7 +122,7 @@ def fit_model(params: StageParams, library: str, data: OfflineData, report: dict
     )
     written = write_model(target, onnx_model.SerializeToString(), metadata, native=learner.save)
     # the same data and params write the same folder (dvc.lock unchanged); this run's fit time rides along
-    return learner, written.to_dict() | {"fit_time_s": fit_time}
+    return learner, written.to_dict() | {"fit_time_s": fit_time, "target_times_s": {f.name: f.seconds for f in fitted}}
 
 
 def train(params: StageParams, library: str, data: OfflineData, log_mlflow: bool = True, report_path: Path | None = None) -> dict[str, Any]:
@@ -158,6 +158,7 @@ def train(params: StageParams, library: str, data: OfflineData, log_mlflow: bool
                 "threshold_on": metadata["thresholds"]["on"],
                 "threshold_off": metadata["thresholds"]["off"],
             }
+            | {f"{name}_{k}": v for name, t in metadata["target_times_s"].items() for k, v in t.items()}
             | {
                 f"{name}_oof_{k}": v
                 for name, t in metadata["targets"].items()

@@ -34,7 +34,8 @@ TARGETS = {"location": ("label_s_mm", "mm"), "force": ("gt_force_n", "N")}
 class FittedTarget:
     name: str
     onnx: Any
-    info: dict[str, Any]
+    info: dict[str, Any]  # written into metadata.json: nothing that changes from run to run
+    seconds: dict[str, float]  # this run's timings (MLflow and the return value only)
 
 
 def error_stats(err: np.ndarray) -> dict[str, float | int | None]:
@@ -103,19 +104,17 @@ def fit_target(library: str, name: str, data: OfflineData, cfg: RegressionConfig
         "n_contact_rows": int(len(y)),
         "params": best["params"],
         "native_params": reg.native_params(X.shape[1]),
-        "fit_time_s": fit_s,
         "onnx_max_abs_diff": max_diff,
         "onnx_parity_atol": PARITY_ATOL,
         "cv": {
             "folds": "leave one placement out" if cfg.group_folds == 0 else f"GroupKFold({cfg.group_folds}) over placements",
             "rows": int(len(sub)),
             "select_by": cfg.select_by,
-            "search_time_s": search_s,
             "chosen": best["out_of_fold"],
             "grid": search,
         },
     }
-    return FittedTarget(name, model, info)
+    return FittedTarget(name, model, info, {"fit_time_s": fit_s, "search_time_s": search_s})
 
 
 def fit_targets(library: str, data: OfflineData, cfg: RegressionConfig, seed: int, n_threads: int) -> list[FittedTarget]:
