@@ -39,8 +39,10 @@ def test_model_folder_follows_the_contract(project: Path, offline) -> None:
     meta = training.train(p, "sklearn_hist", offline, log_mlflow=False)
     d = paths.model_dir("sklearn_hist")
     on_disk = json.loads((d / "metadata.json").read_text())
+    timings = meta.pop("target_times_s")
     assert CONTRACT_KEYS <= on_disk.keys() and on_disk == json.loads(json.dumps(meta)) | {"fit_time_s": None}
-    assert meta["fit_time_s"] > 0  # this run's timing is returned (and logged), not written into the folder
+    # this run's timings are returned (and logged), not written into the folder
+    assert meta["fit_time_s"] > 0 and timings["location"]["fit_time_s"] > 0 and "target_times_s" not in on_disk
     assert on_disk["feature_columns"] == offline.feature_columns
     assert on_disk["data_hash"] == "synthetic" and on_disk["native_file"] == "model.skops"
     assert hashlib.sha256((d / "model.onnx").read_bytes()).hexdigest() == on_disk["onnx_sha256"]
