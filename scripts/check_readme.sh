@@ -59,6 +59,9 @@ if [ -z "${SKIP_PIPELINE:-}" ]; then
   if run "${MAKE_RUN[@]}"; then ok "make run in $(( $(date +%s) - start )) s"; else fail "make run"; fi
   expect_in_log "champion"
   clean_tree "after make run"
+  if [ -n "$(git status --porcelain)" ]; then  # as the README says: commit dvc.lock with its reports
+    git add -A && git -c user.name=check -c user.email=check@example.org commit -qm "make run" && echo "   (committed what make run changed, so that the experiment below has a baseline to go back to)"
+  fi
 
 fi
 
@@ -107,10 +110,11 @@ PY
     step "dvc exp run -S sim.placements=8, then back"
     if run dvc exp run -S sim.placements=8; then ok "experiment ran"; else fail "dvc exp run -S sim.placements=8"; fi
     if run contactguard config check; then fail "config check passed on an applied experiment"; else expect_in_log "experiment's params"; fi
-    run dvc exp show --no-pager --only-changed --drop 'Created|/' \
+    # its natural width (rich squeezes a table to COLUMNS, so give it room and measure)
+    COLUMNS=1000 run dvc exp show --no-pager --only-changed --drop 'Created|models|(data|reports|src)/.*' \
       --keep '^(champion|winner|cv|bacc|fa_min|missed|p95_ms|fit_s|\w+\.bacc)$'
     width=$(python -c "import sys; print(max(len(l.rstrip('\n')) for l in open(sys.argv[1], encoding='utf-8')))" "$LOG")
-    [ "$width" -le 200 ] && ok "dvc exp show is $width characters wide" || fail "dvc exp show is $width characters wide"
+    [ "$width" -le 200 ] && ! grep -q '…' "$LOG" && ok "dvc exp show is $width characters wide" || fail "dvc exp show is $width characters wide"
     run bash -c 'git restore params.yaml dvc.lock reports/ && dvc checkout' && ok "went back" || fail "going back"
     run contactguard config check && ok "config check after going back" || fail "config check after going back"
     clean_tree "after going back"
