@@ -23,11 +23,16 @@ about 20 ms after the label's). Inputs, on the same seeded contact rows:
   stroke implies (the rig's cables are stiff springs on stroke-controlled
   motors, tied at the tip: the tip angle, the integral of kappa, stays put, so
   dc = -dF L^2 / (2 EI 35 mm)): profile max(L - s_i, 0) - L^2 / 70 mm;
-- ``today+onset<lb>+physics``: the onset deltas and the three estimates as features.
+- ``today+onset<lb>+physics``: the onset deltas and the three estimates as features;
+- ``today+onset150ms+physics+actuation``: plus the changes of the differential
+  cable stroke and tension since the reference (``../interim/motors.parquet``
+  beside the data folder; skipped without it), and the stroke change per kind.
 
 The learned ones are LightGBM (the first configuration of ``model.regression``'s
 grid, as analysis/location_actuation.py), trained on the vision label
-(``label_s_mm``), out of fold by GroupKFold over placements, and scored against
+(``label_s_mm``), out of fold over placements, two ways: GroupKFold
+(``model.regression.group_folds``; which placements share a fold moves the
+figures by mm with 8 placements) and leave-one-placement-out; scored against
 the simulator's truth (``gt_s_mm``): median / p90 |error| (mm), by true arc
 length (2.5 mm bins) and by time since the label's onset. The onset variants
 are also scored with the test rows' reference shifted by -30 / +30 ms (the
@@ -46,6 +51,7 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+from sklearn.model_selection import GroupKFold, LeaveOneGroupOut
 
 from contactguard import paths
 from contactguard.config import load_params
@@ -133,13 +139,11 @@ def physics(d_bend: np.ndarray) -> np.ndarray:
     return out
 
 
-def oof(knobs: Knobs, X: np.ndarray, y: np.ndarray, groups: np.ndarray, folds: int, seed: int, tests: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+def oof(knobs: Knobs, X: np.ndarray, y: np.ndarray, groups: np.ndarray, cv: Any, seed: int, tests: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """Out-of-fold predictions of ``X`` and of each matrix in ``tests`` (same rows, other features)
     from a LightGBM regressor trained on ``X`` without the test rows' placements."""
-    from sklearn.model_selection import GroupKFold
-
     pred = {k: np.full(len(y), np.nan) for k in ["nominal", *tests]}
-    for tr, te in GroupKFold(n_splits=folds).split(X, y, groups):
+    for tr, te in cv.split(X, y, groups):
         model = Regressor("lightgbm", knobs, seed=seed, n_threads=1).fit(X[tr], y[tr])
         pred["nominal"][te] = model.predict(X[te])
         for k, Xt in tests.items():
@@ -158,19 +162,21 @@ def scored(pred: np.ndarray, s_true: np.ndarray, since: np.ndarray, kind: np.nda
     }
 
 
-def stroke_change(table: pd.DataFrame, motors_path: Path, ref: np.ndarray, rows: np.ndarray, kind: np.ndarray) -> dict[str, Any] | None:
-    """|change| of the differential cable stroke (u_left - u_right) / 2 (mm) from the reference
-    to each sampled row, per kind: what the held-stroke assumption needs to be ~0."""
+def actuation_deltas(table: pd.DataFrame, motors_path: Path, ref: np.ndarray) -> np.ndarray | None:
+    """Per row: the change of the differential cable stroke (u_left - u_right) / 2 (mm) and of
+    the tension difference T_left - T_right (N) since its reference; None without motors.parquet."""
     if not motors_path.exists():
         return None
-    m = pd.read_parquet(motors_path, columns=["session_id", "t_ns", "position_left_m", "position_right_m"]).sort_values("t_ns")
+    m = pd.read_parquet(motors_path).sort_values("t_ns")
     m["stroke_mm"] = 500.0 * (m["position_left_m"] - m["position_right_m"])
+    m["tension_diff_n"] = m["tension_left_n"] - m["tension_right_n"]
     t = table[["session_id", "t_ns"]].assign(i=np.arange(len(table))).sort_values("t_ns")
-    u = pd.merge_asof(t, m[["session_id", "t_ns", "stroke_mm"]], on="t_ns", by="session_id", direction="nearest", tolerance=int(5e6))
-    stroke = u.sort_values("i")["stroke_mm"].to_numpy()
-    ok = ref[rows] >= 0
-    d = np.abs(stroke[rows[ok]] - stroke[ref[rows[ok]]])
-    return {str(k): {"n": int((kind[ok] == k).sum()), "median_mm": float(np.nanmedian(d[kind[ok] == k])), "p90_mm": float(np.nanquantile(d[kind[ok] == k], 0.9))} for k in sorted(set(kind))}
+    u = pd.merge_asof(t, m[["session_id", "t_ns", "stroke_mm", "tension_diff_n"]], on="t_ns", by="session_id", direction="nearest", tolerance=int(5e6))
+    a = u.sort_values("i")[["stroke_mm", "tension_diff_n"]].to_numpy()
+    out = np.full_like(a, np.nan)
+    ok = ref >= 0
+    out[ok] = a[ok] - a[ref[ok]]
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -200,7 +206,7 @@ def main(argv: list[str] | None = None) -> int:
         "data": str(args.data),
         "sessions": "offline only",
         "model": f"lightgbm {knobs.label()}, trained on {spec['location_label']}, scored against gt_s_mm",
-        "folds": f"GroupKFold({cfg.group_folds}) over {spec['group']} ({len(np.unique(groups))} placements with contacts)",
+        "folds": f"GroupKFold({cfg.group_folds}) (as analysis/location_actuation.py) and leave-one-placement-out, over {spec['group']} ({len(np.unique(groups))} placements with contacts)",
         "rows": int(len(sub)),
         "nodes_mm": NODES_MM.tolist(),
         "variants": {},
@@ -210,7 +216,17 @@ def main(argv: list[str] | None = None) -> int:
     kind = np.where(pd.Series(groups).str.startswith("probe"), "stylus", "obstacle")
     ev = (since, kind, y)
     V = result["variants"]
-    V["today"] = {"inputs": len(cols), **scored(oof(knobs, base, y, groups, cfg.group_folds, params.seed, {})["nominal"], s_true, *ev)}
+    schemes = {f"groupkfold{cfg.group_folds}": GroupKFold(n_splits=cfg.group_folds), "leave_one_placement_out": LeaveOneGroupOut()}
+
+    def learned(X: np.ndarray, tests: dict[str, np.ndarray]) -> dict[str, Any]:
+        out: dict[str, Any] = {"inputs": X.shape[1]}
+        for scheme, cv in schemes.items():
+            pred = oof(knobs, X, y, groups, cv, params.seed, tests)
+            out[scheme] = scored(pred["nominal"], s_true, *ev)
+            out[scheme].update({f"reference_shift_{k}": error_stats(pred[k] - s_true) for k in tests})
+        return out
+
+    V["today"] = learned(base, {})
     n_d = len(SHAPE) + len(BEND)
     for lb in LOOKBACKS_MS:
         feats: dict[str, np.ndarray] = {}
@@ -228,22 +244,21 @@ def main(argv: list[str] | None = None) -> int:
                 e = feats[f"{shift:+d}ms"][:, n_d + j]
                 r[f"reference_shift_{shift:+d}ms"] = error_stats((e - s_true)[np.isfinite(e)])
         for name, width in ((f"today+onset{lb}ms", n_d), (f"today+onset{lb}ms+physics", n_d + len(PHYSICS))):
-            X = np.column_stack([base, nom[:, :width]])
-            tests = {f"{s:+d}ms": np.column_stack([base, feats[f"{s:+d}ms"][:, :width]]) for s in SHIFTS_MS}
-            pred = oof(knobs, X, y, groups, cfg.group_folds, params.seed, tests)
-            V[name] = {"inputs": X.shape[1], **scored(pred["nominal"], s_true, *ev)}
-            for s in SHIFTS_MS:
-                V[name][f"reference_shift_{s:+d}ms"] = error_stats(pred[f"{s:+d}ms"] - s_true)
-        if lb == 150:
-            result["stroke_change_since_reference_150ms"] = stroke_change(table, args.data.parent / "interim" / "motors.parquet", onset_reference(table, lb)[0], rows, kind)
+            V[name] = learned(np.column_stack([base, nom[:, :width]]), {f"{s:+d}ms": np.column_stack([base, feats[f"{s:+d}ms"][:, :width]]) for s in SHIFTS_MS})
+        act = actuation_deltas(table, args.data.parent / "interim" / "motors.parquet", onset_reference(table, lb)[0]) if lb == 150 else None
+        if act is not None:  # what the held-stroke assumption needs ~0, and the model with it
+            a = np.abs(act[rows, 0])
+            result["stroke_change_since_reference_150ms_mm"] = {k: error_stats(a[(kind == k) & np.isfinite(a)]) for k in ("obstacle", "stylus")}
+            V[f"today+onset{lb}ms+physics+actuation"] = learned(np.column_stack([base, nom, act[rows]]), {})
         print(f"lookback {lb} ms done", flush=True)
     write_json_atomically(result, args.out)
-    print(f"{'variant':28s} |error| vs truth, mm: median  p90 | obstacle  stylus (median) | reference -30/+30 ms (median)")
-    for name, r in V.items():
-        g, k = r["vs_ground_truth"], r["by_kind"]
-        sh = "  ".join(f"{r[x]['median_abs']:.2f}" for x in r if x.startswith("reference_shift"))
-        print(f"{name:28s} {g['median_abs']:27.2f} {g['p90_abs']:5.2f} | {k['obstacle']['median_abs']:8.2f} {k['stylus']['median_abs']:7.2f} | {sh}")
-    print("stroke change since the 150 ms reference:", result["stroke_change_since_reference_150ms"])
+    print(f"{'variant':36s} {'folds':>10s} |error| vs truth, mm: median  p90 | obstacle  stylus (median) | reference -30/+30 ms (median)")
+    for name, v in V.items():
+        for scheme, r in ([(x, v[x]) for x in schemes] if "inputs" in v and v["inputs"] else [("none", v)]):
+            g, k = r["vs_ground_truth"], r["by_kind"]
+            sh = "  ".join(f"{r[x]['median_abs']:.2f}" for x in r if x.startswith("reference_shift"))
+            print(f"{name:36s} {scheme[:10]:>10s} {g['median_abs']:16.2f} {g['p90_abs']:5.2f} | {k['obstacle']['median_abs']:8.2f} {k['stylus']['median_abs']:7.2f} | {sh}")
+    print("|stroke change| since the 150 ms reference (mm):", {k: round(v["median_abs"], 3) for k, v in result.get("stroke_change_since_reference_150ms_mm", {}).items()})
     print(f"wrote {args.out}")
     return 0
 
