@@ -184,6 +184,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("data", nargs="?", type=Path, default=DEFAULT_DATA, help="folder with offline.parquet and dataset.json")
     ap.add_argument("--out", type=Path, default=OUT)
     args = ap.parse_args(argv)
+    for f in ("dataset.json", "offline.parquet"):
+        if not (args.data / f).exists():
+            raise SystemExit(f"{args.data / f}: not found; pass the folder of a built dataset (dvc repro dataset) as PROCESSED_DIR")
     params = load_params()
     cfg = params.model.regression
     spec = json.loads((args.data / "dataset.json").read_text())
