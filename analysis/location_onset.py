@@ -39,7 +39,7 @@ are also scored with the test rows' reference shifted by -30 / +30 ms (the
 models trained on the nominal one): the sensitivity to the detector's onset.
 
 Usage: ``nice -n 10 python analysis/location_onset.py [PROCESSED_DIR] [--out PATH]``
-(default /work/wt/integ/data/processed; writes reports/analysis/location_onset.json).
+(default data/processed, after `dvc repro`; writes reports/analysis/location_onset.json).
 """
 
 from __future__ import annotations
@@ -61,7 +61,7 @@ from contactguard.learners.regressor import Regressor
 from contactguard.training.regression import error_stats
 
 OUT = paths.REPORTS / "analysis" / "location_onset.json"
-DEFAULT_DATA = Path("/work/wt/integ/data/processed")
+DEFAULT_DATA = paths.PROCESSED
 NODES_MM = np.array([8.0, 17.5, 27.0])  # fbg.node_positions_mm, nodes n0, n1, n2
 CM_MM = 35.0
 LOOKBACKS_MS = (50, 150, 300)
