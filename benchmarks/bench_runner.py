@@ -20,6 +20,10 @@ numba kernel (``dataset.kernel``, what the detector uses) against the numpy
 path it replaced, back to back and with a 0.9 ms sleep before each sample
 as in the 1 kHz loop; ``--numpy-too`` also streams once through a detector
 on the numpy path (``stream_numpy_path``), before the kernel's stream.
+``stream_parts_timed`` streams once more with the features (and window) and
+the model's tree walk each timed on its own inside the live loop, as the
+runner calls them after its wait (``parts_us``; the goal of issues 12 and 14:
+features + model p99 < 20 µs at 1 kHz).
 Latency is from the sender's send (the packet's t_ns, CLOCK_MONOTONIC) to the
 receiver's arrival of the matching /probability message (the same clock).
 """
@@ -269,9 +273,46 @@ def feature_paths(onnx_bytes: bytes, channels: list[str], spec: dict[str, Any], 
     return out
 
 
+def _time_parts(detector: Any) -> dict[str, list[int]]:
+    """Wrap the detector's two per-sample calls (features with the temporal
+    window into the predictor's input; the tree walk) with timers, so that a
+    stream measures each inside the live loop, after the loop's wait, as the
+    runner calls them. The wrappers add a Python call each, so the stream's
+    own step time is reported from an unwrapped run."""
+    perf = time.perf_counter_ns
+    out: dict[str, list[int]] = {"features": [], "model": []}
+    update, predict = detector._update, detector._predict
+
+    def timed_update(v: np.ndarray, t_ns: int, _f: Any = update, _a: Any = out["features"].append) -> None:
+        t0 = perf()
+        _f(v, t_ns)
+        _a(perf() - t0)
+
+    def timed_predict(_f: Any = predict, _a: Any = out["model"].append) -> float:
+        t0 = perf()
+        p = _f()
+        _a(perf() - t0)
+        return p
+
+    detector._update, detector._predict = timed_update, timed_predict
+    return out
+
+
+def _pcts(ns: Any) -> dict[str, float]:
+    a = np.asarray(ns, dtype=np.float64) / 1e3
+    return {"p50": round(float(np.percentile(a, 50)), 2), "p99": round(float(np.percentile(a, 99)), 2), "max": round(float(a.max()), 2), "n": int(a.size)}
+
+
+def _parts(parts: dict[str, list[int]]) -> dict[str, Any]:
+    out = {k: _pcts(v) for k, v in parts.items()}
+    n = min(len(parts["features"]), len(parts["model"]))  # one of each per scored sample
+    out["features_plus_model"] = _pcts(np.asarray(parts["features"][:n]) + np.asarray(parts["model"][:n]))
+    return out
+
+
 def stream(
     onnx_bytes: bytes, channels: list[str], spec: dict[str, Any], values: np.ndarray, rate_hz: float, duration_s: float, malformed: float,
-    kernel: bool | None = None,
+    kernel: bool | None = None, split: bool = False,
 ) -> dict[str, Any]:
     from contactguard.online.config import RunnerConfig
     from contactguard.online.osc import OscOut
@@ -286,6 +327,7 @@ def stream(
     detector, notes = build_detector(model, cfg)
     if kernel is not None:
         detector = Detector(model, detector.predictor, detector.thresholds, detector.guard, detector.max_clock_jump_ns, kernel=kernel)
+    parts = _time_parts(detector) if split else None
     port_q, results, done, ready = ctx.Queue(), ctx.Queue(), ctx.Event(), ctx.Event()
     n = int(rate_hz * duration_s)
     rec = ctx.Process(target=_receiver, args=(port_q, n + 10, cfg.osc.prefix, done, results))
@@ -351,6 +393,7 @@ def stream(
             "matched_by_order": lost == 0 and rec_res["probabilities_received"] == scored,
         },
         "step_us": {"p50": round(float(np.percentile(step_us, 50)), 2), "p99": round(float(np.percentile(step_us, 99)), 2), "max": round(float(step_us.max()), 2)},
+        **({"parts_us": _parts(parts)} if parts is not None else {}),
         "predictor": detector.predictor.name,
         "features_path": "numpy" if detector._kernel is None else "numba kernel",
         "notes": notes,
@@ -387,6 +430,10 @@ def main(argv: list[str]) -> int:
             extra["stream_numpy_path"] = stream(onnx_bytes, channels, spec, w, args.rate, args.duration, args.malformed, kernel=False)
             print("numpy path", {k: extra["stream_numpy_path"][k] for k in ("lost", "latency_ms", "step_us", "loadavg_before", "loadavg_after")}, flush=True)
         result = stream(onnx_bytes, channels, spec, w, args.rate, args.duration, args.malformed)
+        # the same stream again with the features and the model timed apart, inside the live loop
+        split = stream(onnx_bytes, channels, spec, w, args.rate, args.duration, args.malformed, split=True)
+        extra["stream_parts_timed"] = {k: split[k] for k in ("lost", "step_us", "parts_us", "loadavg_before", "loadavg_after")}
+        print("parts inside the loop", extra["stream_parts_timed"], flush=True)
     report = {
         "machine": {"cpus": os.cpu_count(), "platform": sys.platform},
         "model": {"kind": "sklearn GradientBoostingClassifier", "n_estimators": 500, "max_depth": 3, "features": x.shape[1], "feature_spec": spec, "train_s": round(train_s, 2)},
