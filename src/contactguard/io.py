@@ -57,7 +57,9 @@ def write_json_atomically(obj: Any, path: str | os.PathLike[str]) -> Path:
 
 TIMING_KEYS = frozenset(
     {"wall_s", "solve_s", "render_s", "write_s", "elapsed_s", "labelling_time_s",
-     "solves_per_s", "mb_per_s", "messages_per_s", "frames_per_s"}
+     "solves_per_s", "mb_per_s", "messages_per_s", "frames_per_s",
+     # tune: a fit's, a cross-validation's and the search's time
+     "fit_time_s", "cv_time_s", "wall_time_s"}
 )
 """Report fields that time this run on this machine: they differ between two runs of the
 same data, so they stay out of the reports git tracks (see :func:`write_report_atomically`)."""

@@ -66,7 +66,7 @@ def test_winner_becomes_champion_a_failing_winner_only_candidate(
     # DVC's one metrics file: the champion, the winner's headline figures, every library's
     # unseen balanced accuracy; short keys, the same numbers as metrics.json
     summary = json.loads((root / "reports/summary_metrics.json").read_text())
-    assert set(summary) == {"champion", "winner", "cv", "bacc", "fa_min", "missed", "p95_ms", "fit_s", "gbm", "hist"}
+    assert set(summary) == {"champion", "winner", "cv", "bacc", "fa_min", "missed", "p95_ms", "gbm", "hist"}
     assert (summary["champion"], summary["winner"]) == ("gbm", "gbm")
     assert summary["cv"] == 0.9 and summary["bacc"] == round(o["balanced_accuracy"], 4)
     assert summary["missed"] == 0.0 and summary["p95_ms"] == round(o["latency_p95_ms"], 1)

@@ -195,3 +195,38 @@ def test_without_a_force_label_no_force_model_and_nothing_fails(project: Path, o
     assert set(meta["targets"]) == {"location"}
     outputs = [o.name for o in onnx.load(str(paths.model_dir("sklearn_hist") / "model.onnx")).graph.output]
     assert outputs == ["label", "probabilities", "location"]
+
+
+_EXPORT_SHA = """
+import hashlib, numpy as np
+from contactguard.learners import get_learner
+from contactguard.learners.base import Knobs
+from contactguard.learners.regressor import Regressor, merge_outputs
+rng = np.random.default_rng(0)
+X = rng.normal(size=(400, 5)); y = (X[:, 0] + 0.3 * X[:, 1] > 0).astype(int)
+knobs = Knobs(n_estimators=10, max_depth=3, learning_rate=0.3)
+clf = get_learner("{lib}")(knobs, seed=1).fit(X, y).to_onnx()
+reg = Regressor("{lib}", knobs, seed=1).fit(X, X[:, 2]).to_onnx("location")
+merged = merge_outputs(clf, {{"location": reg}})
+# the opsets in one canonical order (converters list them in a set's order)
+for m in (clf, merged):
+    assert [o.domain for o in m.opset_import] == sorted(o.domain for o in m.opset_import), m.opset_import
+print(hashlib.sha256(clf.SerializeToString()).hexdigest(), hashlib.sha256(merged.SerializeToString()).hexdigest())
+"""
+
+
+@pytest.mark.parametrize("library", ["lightgbm", "xgboost"])
+def test_the_onnx_export_hashes_the_same_in_every_process(library: str) -> None:
+    """A clone's rerun trains in a new process, whose string hash seed differs:
+    the exported model (the classifier, and merged with a regressor) must be the
+    same bytes, or dvc.lock and the registry see a new model each run."""
+    import os
+    import subprocess
+    import sys
+
+    shas = set()
+    for seed in ("1", "2", "3"):
+        env = {**os.environ, "PYTHONHASHSEED": seed}
+        out = subprocess.run([sys.executable, "-c", _EXPORT_SHA.format(lib=library)], env=env, capture_output=True, text=True, check=True)
+        shas.add(out.stdout.strip())
+    assert len(shas) == 1, shas

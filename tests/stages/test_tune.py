@@ -13,6 +13,7 @@ import yaml
 
 from contactguard import paths, training
 from contactguard.errors import ConfigError, DatasetError
+from contactguard.io import split_timings
 from contactguard.stages import tune_table
 from contactguard.tuning.data import load_offline, read_spec
 
@@ -23,7 +24,10 @@ def test_tune_report_has_the_contract_keys_and_both_cvs(project: Path, offline) 
     p = stage_params()
     out = training.tune(p, "xgboost", offline, log_mlflow=False)
     report = json.loads(paths.tune_report("xgboost").read_text())
-    assert report == json.loads(json.dumps(out))
+    # the report DVC tracks is the returned one without its timings, which go to reports/timings/tune/
+    kept, times = split_timings(json.loads(json.dumps(out)))
+    assert report == kept and "wall_time_s" not in report and "fit_time_s" not in report["chosen"]
+    assert json.loads((paths.TIMINGS / "tune" / "xgboost.json").read_text()) == times and times["chosen"]["fit_time_s"] > 0
     assert report["library"] == "xgboost" and report["select_by"] == "grouped"
     chosen = report["chosen"]
     assert set(chosen["params"]) == {"n_estimators", "max_depth", "learning_rate", "max_features", "subsample"}

@@ -133,6 +133,11 @@ def normalise(model: Any, library: str) -> Any:
     del graph.output[:]
     graph.output.extend(new_outs)
     graph.name = library  # the converters name it by a fresh uuid: the same model would hash differently
+    # onnxmltools lists the opsets in a set's order, which changes with the process's hash
+    # seed: sorted, the same model hashes the same in every process
+    opsets = sorted((o.domain, o.version) for o in model.opset_import)
+    del model.opset_import[:]
+    model.opset_import.extend(onnx.helper.make_opsetid(d, v) for d, v in opsets)
     del model.metadata_props[:]
     entry = model.metadata_props.add()
     entry.key, entry.value = "library", library

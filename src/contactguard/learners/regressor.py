@@ -211,7 +211,7 @@ def merge_outputs(classifier: Any, regressors: dict[str, Any]) -> Any:
         for o in reg.opset_import:
             opsets[o.domain] = max(opsets.get(o.domain, 0), o.version)
     del merged.opset_import[:]
-    for domain, version in opsets.items():
+    for domain, version in sorted(opsets.items()):  # one order in every process (the model's sha256)
         merged.opset_import.append(onnx.helper.make_opsetid(domain, version))
     onnx.checker.check_model(merged)
     return merged

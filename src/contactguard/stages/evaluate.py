@@ -28,7 +28,7 @@ from contactguard.evaluation.report import (
 from contactguard.evaluation.selection import choose_winner, cv_gate_failures, gate_failures, read_cv_score
 from contactguard.io import atomic_path, read_json, write_json_atomically, write_text_atomically
 from contactguard.tracking import registry
-from contactguard.tracking.runs import git_commit, pipeline_label, stage_run
+from contactguard.tracking.runs import pipeline_label, stage_run
 
 
 VISION_LOGGED = ("balanced_accuracy", "latency_median_ms", "missed_share", "false_alarms_per_min")
@@ -56,6 +56,13 @@ def main() -> None:
     for lib, model in models.items():
         ev = evaluate_model(unseen, lib, model.probabilities, model.required_thresholds(), cfg)
         cv = read_cv_score(paths.tune_report(lib), lib)
+        # this machine's fit time in tuning (reports/timings/tune/, not tracked): MLflow and
+        # the tie-break only; the reports DVC tracks hold no timing
+        timings = paths.TIMINGS / "tune" / f"{lib}.json"
+        if timings.exists():
+            fit = (read_json(timings).get("chosen") or {}).get("fit_time_s")
+            if fit is not None:
+                cv.report.setdefault("chosen", {})["fit_time_s"] = fit
         results.append(
             LibraryResult(
                 ev, cv, model.metadata, gate_failures(ev.metrics, cfg.gates),
@@ -123,7 +130,7 @@ def main() -> None:
         write_json_atomically(promotion_document(decision, results, cfg), paths.PROMOTION)
         card_for = next(r for r in results if r.library == winner)
         write_text_atomically(
-            model_card(card_for, results, decision, cfg, unseen, dataset, labels, git_commit()), paths.MODEL_CARD
+            model_card(card_for, results, decision, cfg, unseen, dataset, labels), paths.MODEL_CARD
         )
         # the camera labels against the ground truth, overall (the rest is in metrics.json)
         labelled = numeric_metrics(doc.get("vision_labels") or {}).items()

@@ -19,7 +19,7 @@ from typing import Any
 
 from contactguard import paths
 from contactguard.errors import ModelError
-from contactguard.io import atomic_path, read_json, write_json_atomically, write_text_atomically
+from contactguard.io import atomic_path, read_json, split_timings, write_json_atomically, write_report_atomically, write_text_atomically
 from contactguard.training.params import StageParams, check_library
 from contactguard.tuning import report as tune_report
 from contactguard.tuning.backends import executor
@@ -153,8 +153,11 @@ def _search(params: StageParams, library: str, data: OfflineData, log_mlflow: bo
     out = tune_report.search_report(result, **_context(params, library, data, tuned, folds))
     if params.tune.curves.enabled:
         out["learning_curves"] = _curves(params, library, tuned, folds, result, log_mlflow)
-    write_json_atomically(out, paths.tune_report(library))
-    write_text_atomically(tune_report.library_markdown(out) + "\n", paths.tune_markdown(library))
+    # the reports DVC tracks hold no timing, so that a clone's rerun of tune (same
+    # data, same choice) leaves them and dvc.lock as committed; the timings go to
+    # reports/timings/tune/<library>.json and MLflow
+    write_report_atomically(out, paths.tune_report(library), paths.TIMINGS / "tune")
+    write_text_atomically(tune_report.library_markdown(split_timings(out)[0]) + "\n", paths.tune_markdown(library))
     return out
 
 

@@ -68,7 +68,8 @@ def config_table(rows: list[dict[str, Any]], chosen: dict[str, Any] | None, sele
         mark = " (selects)" if kind == select_by else ""
         lines.append(_row(f"{title} mean accuracy (%){mark}", cells([_pct(r[kind]["mean"]) for r in rows])))
         lines.append(_row(f"{title} std. deviation (%)", cells([_std(r[kind]["std"]) for r in rows])))
-    lines.append(_row("Training time per fit (s)", cells([f"{r['fit_time_s']:.2f}" for r in rows])))
+    if all("fit_time_s" in r for r in rows):  # the reports DVC tracks hold no timing (see reports/timings/tune/)
+        lines.append(_row("Training time per fit (s)", cells([f"{r['fit_time_s']:.2f}" for r in rows])))
     return "\n".join(lines)
 
 
@@ -105,8 +106,8 @@ def library_markdown(report: dict[str, Any]) -> str:
 
 def summary_table(reports: list[dict[str, Any]]) -> str:
     lines = [
-        "| library | chosen (n_est, depth, lr, max_features, subsample) | k-fold mean ± std (%) | grouped mean ± std (%) | fit time per fold (s) | search wall time (s) |",
-        "| --- | --- | --- | --- | --- | --- |",
+        "| library | chosen (n_est, depth, lr, max_features, subsample) | k-fold mean ± std (%) | grouped mean ± std (%) |",
+        "| --- | --- | --- | --- |",
     ]
     for r in reports:
         c = r["chosen"]
@@ -114,7 +115,7 @@ def summary_table(reports: list[dict[str, Any]]) -> str:
         knobs = f"{p['n_estimators']}, {p['max_depth']}, {p['learning_rate']:g}, {p['max_features']}, {p['subsample']:g}"
         lines.append(
             f"| {r['library']} | {knobs} | {_pct(c['kfold']['mean'])} ± {_std(c['kfold']['std'])} | "
-            f"{_pct(c['grouped']['mean'])} ± {_std(c['grouped']['std'])} | {c['fit_time_s']:.2f} | {r['wall_time_s']:.1f} |"
+            f"{_pct(c['grouped']['mean'])} ± {_std(c['grouped']['std'])} |"
         )
     return "\n".join(lines)
 
