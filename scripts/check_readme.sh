@@ -112,7 +112,7 @@ PY
     if run contactguard config check; then fail "config check passed on an applied experiment"; else expect_in_log "experiment's params"; fi
     # its natural width (rich squeezes a table to COLUMNS, so give it room and measure)
     COLUMNS=1000 run dvc exp show --no-pager --only-changed --drop 'Created|models|(data|reports|src)/.*' \
-      --keep '^(champion|winner|cv|bacc|fa_min|missed|p95_ms|fit_s|\w+\.bacc)$'
+      --keep '^(champion|winner|cv|bacc|fa_min|missed|p95_ms|\w+\.bacc)$'
     width=$(python -c "import sys; print(max(len(l.rstrip('\n')) for l in open(sys.argv[1], encoding='utf-8')))" "$LOG")
     [ "$width" -le 200 ] && ! grep -q '…' "$LOG" && ok "dvc exp show is $width characters wide" || fail "dvc exp show is $width characters wide"
     run bash -c 'git restore params.yaml dvc.lock reports/ && dvc checkout' && ok "went back" || fail "going back"
