@@ -158,6 +158,25 @@ def test_models_shows_each_versions_channel_layout(
     assert registry.connect(registry_uri).get_model_version(NAME, "2").tags["layout"] == "12 channels, 3 features"
 
 
+def test_models_shows_each_versions_unseen_figures_from_its_evaluate_run(
+    make_project: Callable[..., Path], registry_uri: str
+) -> None:
+    # given: a version registered by the evaluate stage
+    make_project({"sklearn_gbm": {"cv": 0.90}})
+    run_stage()
+    client = registry.connect(registry_uri)
+    run = client.get_run(client.get_model_version(NAME, "1").tags["evaluate_run"])
+
+    # when
+    out = CliRunner().invoke(app, ["models"])
+
+    # then: its row holds the figures its evaluate run logged, not "-"
+    assert out.exit_code == 0, out.output
+    row = next(line for line in out.output.splitlines() if line.strip().startswith("1 "))
+    assert f"{run.data.metrics['unseen.balanced_accuracy']:.3f}" in row
+    assert f"{run.data.metrics['unseen.false_alarms_per_min']:.2f}" in row
+
+
 def test_evaluate_refuses_a_model_trained_on_another_layout_than_the_dataset(
     make_project: Callable[..., Path], registry_uri: str
 ) -> None:

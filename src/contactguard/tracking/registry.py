@@ -416,8 +416,10 @@ def version_figures(client: MlflowClient, mv: ModelVersion) -> dict[str, float]:
             metrics = {}
     out: dict[str, float] = {}
     for key, (metric, tag) in FIGURES.items():
-        if metric in metrics:
-            out[key] = float(metrics[metric])
+        # the evaluate run logs unseen.<figure> (earlier runs: overall.<figure>)
+        found = next((m for m in (tag, metric) if m in metrics), None)
+        if found is not None:
+            out[key] = float(metrics[found])
             continue
         try:  # a headline tag read "value [lo, hi]"
             out[key] = float(str(tags[tag]).split()[0])
