@@ -330,14 +330,7 @@ def _logistic32(v):  # noqa: ANN001, ANN202 (numba types)
 def _walk_complete(feature, threshold, leaves, depth, base, x):  # noqa: ANN001, ANN202 (numba types)
     """Probability of row ``x`` over complete trees in level order: the
     children of split i are 2i+1 (``x <= threshold``) and 2i+2."""
-    n_trees, n_inner = feature.shape
-    s = np.float32(0.0)
-    for t in range(n_trees):
-        i = 0
-        for _ in range(depth):
-            i = 2 * i + 2 - (x[feature[t, i]] <= threshold[t, i])
-        s += leaves[t, i - n_inner]
-    return _logistic32(s + base)
+    return _logistic32(_walk_complete_raw(feature, threshold, leaves, depth, base, x))
 
 
 @njit(cache=True, nogil=True)
@@ -345,20 +338,12 @@ def _walk_nodes(feature, threshold, child, value, roots, base, x):  # noqa: ANN0
     """Probability of row ``x`` walking each tree node by node: ``child[i, 0]``
     when ``x[feature[i]] <= threshold[i]``, else ``child[i, 1]``, until a leaf
     (feature -1)."""
-    s = np.float32(0.0)
-    for t in range(roots.shape[0]):
-        i = roots[t]
-        f = feature[i]
-        while f >= 0:
-            i = child[i, 0] if x[f] <= threshold[i] else child[i, 1]
-            f = feature[i]
-        s += value[i]
-    return _logistic32(s + base)
+    return _logistic32(_walk_nodes_raw(feature, threshold, child, value, roots, base, x))
 
 
 @njit(cache=True, nogil=True)
 def _walk_nodes_raw(feature, threshold, child, value, roots, base, x):  # noqa: ANN001, ANN202 (numba types)
-    """:func:`_walk_nodes`'s sum of leaves plus base, without the logistic (a regressor)."""
+    """Sum of the leaves ``x`` reaches plus base (a regressor's value; :func:`_walk_nodes` is its logistic)."""
     s = np.float32(0.0)
     for t in range(roots.shape[0]):
         i = roots[t]
@@ -372,7 +357,7 @@ def _walk_nodes_raw(feature, threshold, child, value, roots, base, x):  # noqa: 
 
 @njit(cache=True, nogil=True)
 def _walk_complete_raw(feature, threshold, leaves, depth, base, x):  # noqa: ANN001, ANN202 (numba types)
-    """:func:`_walk_complete`'s sum of leaves plus base, without the logistic (a regressor)."""
+    """Sum of the leaves ``x`` reaches in complete trees plus base (a regressor's value; :func:`_walk_complete` is its logistic)."""
     n_trees, n_inner = feature.shape
     s = np.float32(0.0)
     for t in range(n_trees):
