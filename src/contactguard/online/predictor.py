@@ -368,47 +368,6 @@ def _walk_complete_raw(feature, threshold, leaves, depth, base, x):  # noqa: ANN
     return s + base
 
 
-class RegressorCompleteWalk:
-    """A regressor output padded to complete trees (:func:`complete_layout`),
-    walked by numba on the classifier predictor's input buffer ``x``."""
-
-    name = "numba-complete"
-
-    def __init__(self, forest: Forest, x: np.ndarray) -> None:
-        splits, leaves = complete_layout(forest)
-        self._feature = np.ascontiguousarray(splits["feature"], dtype=np.int32)
-        self._threshold = np.ascontiguousarray(splits["threshold"], dtype=np.float32)
-        self._leaves = np.ascontiguousarray(leaves, dtype=np.float32)
-        self._depth = int(forest.depth)
-        self._base = np.float32(forest.base)
-        self.x = x
-        self.predict()  # compile (or load numba's cache) now
-
-    def predict(self) -> float:
-        return float(_walk_complete_raw(self._feature, self._threshold, self._leaves, self._depth, self._base, self.x))
-
-
-class RegressorWalk:
-    """A regressor output of the model (``parse_regressor``) walked node by node by
-    numba on the classifier predictor's input buffer ``x`` (the same features)."""
-
-    name = "numba-nodes"
-
-    def __init__(self, forest: Forest, x: np.ndarray) -> None:
-        nodes = forest.nodes
-        self._feature = np.ascontiguousarray(nodes["feature"], dtype=np.int32)
-        self._threshold = np.ascontiguousarray(nodes["threshold"], dtype=np.float32)
-        self._child = np.ascontiguousarray(np.stack([nodes["true_child"], nodes["false_child"]], axis=1), dtype=np.int32)
-        self._value = np.ascontiguousarray(forest.value, dtype=np.float32)
-        self._roots = np.ascontiguousarray(forest.roots, dtype=np.int32)
-        self._base = np.float32(forest.base)
-        self.x = x
-        self.predict()  # compile (or load numba's cache) now
-
-    def predict(self) -> float:
-        return float(_walk_nodes_raw(self._feature, self._threshold, self._child, self._value, self._roots, self._base, self.x))
-
-
 class OrtOutput:
     """One output of the model by ONNX Runtime on the buffer ``x`` (the fallback)."""
 
@@ -461,7 +420,7 @@ class NumbaCompleteForestPredictor:
 
     name = "numba-complete"
 
-    def __init__(self, forest: Forest) -> None:
+    def __init__(self, forest: Forest, x: np.ndarray | None = None) -> None:
         self.forest = forest
         splits, leaves = complete_layout(forest)
         self._feature = np.ascontiguousarray(splits["feature"], dtype=np.int32)
@@ -469,7 +428,8 @@ class NumbaCompleteForestPredictor:
         self._leaves = np.ascontiguousarray(leaves, dtype=np.float32)
         self._depth = int(forest.depth)
         self._base = np.float32(forest.base)
-        self.x = np.zeros(forest.n_features, dtype=np.float32)
+        # the input buffer: its own, or one it shares (a regressor reads the classifier's)
+        self.x = np.zeros(forest.n_features, dtype=np.float32) if x is None else x
         self.predict()  # the JIT (or numba's cache load) now, not on the first sample
 
     def predict(self) -> float:
@@ -481,7 +441,7 @@ class NumbaNodeForestPredictor:
 
     name = "numba-nodes"
 
-    def __init__(self, forest: Forest) -> None:
+    def __init__(self, forest: Forest, x: np.ndarray | None = None) -> None:
         self.forest = forest
         nodes = forest.nodes
         self._feature = np.ascontiguousarray(nodes["feature"], dtype=np.int32)
@@ -490,11 +450,35 @@ class NumbaNodeForestPredictor:
         self._value = np.ascontiguousarray(forest.value, dtype=np.float32)
         self._roots = np.ascontiguousarray(forest.roots, dtype=np.int32)
         self._base = np.float32(forest.base)
-        self.x = np.zeros(forest.n_features, dtype=np.float32)
+        # the input buffer: its own, or one it shares (a regressor reads the classifier's)
+        self.x = np.zeros(forest.n_features, dtype=np.float32) if x is None else x
         self.predict()  # the JIT (or numba's cache load) now, not on the first sample
 
     def predict(self) -> float:
         return _walk_nodes(self._feature, self._threshold, self._child, self._value, self._roots, self._base, self.x)  # type: ignore[no-any-return]
+
+
+class RegressorCompleteWalk(NumbaCompleteForestPredictor):
+    """A regressor output padded to complete trees (:func:`complete_layout`),
+    walked by numba on the classifier predictor's input buffer ``x``: the sum
+    of leaves plus base, no logistic."""
+
+    def __init__(self, forest: Forest, x: np.ndarray) -> None:
+        super().__init__(forest, x)
+
+    def predict(self) -> float:
+        return float(_walk_complete_raw(self._feature, self._threshold, self._leaves, self._depth, self._base, self.x))
+
+
+class RegressorWalk(NumbaNodeForestPredictor):
+    """A regressor output of the model (``parse_regressor``) walked node by node by
+    numba on the classifier predictor's input buffer ``x`` (the same features)."""
+
+    def __init__(self, forest: Forest, x: np.ndarray) -> None:
+        super().__init__(forest, x)
+
+    def predict(self) -> float:
+        return float(_walk_nodes_raw(self._feature, self._threshold, self._child, self._value, self._roots, self._base, self.x))
 
 
 class NumpyForestPredictor:
