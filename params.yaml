@@ -219,6 +219,8 @@ align:
     reference_wavelength_nm: null
     temporal:
       lags_ms:
+      - 20
+      - 50
       - 100
       - 250
       of: shape

@@ -25,7 +25,7 @@ features:                 # per-sample features (dataset.features); see docs/lab
   fibre_angles_deg: []    # empty: evenly spaced
   reference_wavelength_nm: null  # per channel, nm; null: fitted from the offline sessions' start
   temporal:               # causal changes over the last lags (dataset.temporal); see docs/labels.md
-    lags_ms: [100, 250]   # x(t) - x(latest sample at or before t - lag); empty: off (docs/labels.md: chosen by grouped CV and out-of-fold events)
+    lags_ms: [20, 50, 100, 250]   # x(t) - x(latest sample at or before t - lag); empty: off (docs/labels.md: chosen by grouped CV and out-of-fold events)
     of: shape             # the base features: shape (needs shape: true) or bending (needs bending: true)
     max_gap_ms: null      # a longer gap restarts the window; null: twice the largest lag
   # actuation inputs (docs/labels.md): the latest motor state per sample; off, as in
