@@ -351,6 +351,7 @@ runner:
     replay_speed: 1.0
     lsl_name: contactguard-fbg
     max_clock_jump_s: 2.0
+    busy_poll_s: 0.0
   osc:
     host: 127.0.0.1
     port: 9001

@@ -4,12 +4,13 @@ OSC receiver process, with 1 % malformed packets mixed in.
 
 Writes reports/bench/runner.json. Usage:
     python benchmarks/bench_runner.py [--duration 60] [--rate 1000] [--malformed 0.01] [--features raw|temporal] [--numpy-too]
+        [--pipeline-model auto|none|MODEL_DIR]
 
 The model is the paper's configuration (sklearn GradientBoostingClassifier,
 500 trees, depth 3, learning rate 0.6, log2 features) trained on synthetic
 9-channel sessions, so the figures do not depend on a pipeline run. Its
 features: ``raw``, the paper's 9 wavelengths; ``temporal``, the default shape
-profile plus its changes over 100/250 ms (``dataset.temporal``, 21
+profile plus its changes over 20/50/100/250 ms (``dataset.temporal``, 35
 features). ``step_us`` is the time of ``Detector.admit`` and
 ``Detector.step`` per row inside the loop: the checks (plausibility, lost
 peaks, device clock), features (the temporal window included), model and
@@ -24,6 +25,19 @@ on the numpy path (``stream_numpy_path``), before the kernel's stream.
 the model's tree walk each timed on its own inside the live loop, as the
 runner calls them after its wait (``parts_us``; the goal of issues 12 and 14:
 features + model p99 < 20 µs at 1 kHz).
+``pipeline_model_stream`` (after ``dvc repro``; ``--pipeline-model``) streams
+the same way through the model the pipeline chose (``models/<winner>``: its
+features, its classifier and, while the state is collision, its location and
+force regressors, ``features_plus_all_models``; the goal of issue 13: every
+model together p99 < 20 µs at 1 kHz), fed the unseen sessions' recorded FBG
+samples in order, sent at 1 kHz (ten times faster than they were recorded).
+Both timed streams run twice, side by side: the runner blocking in the
+source between samples (the default), then polling it without blocking
+(``runner.stream.busy_poll_s`` = 0.002: ``*_busy_poll``), which keeps the
+core and its caches warm at the cost of that core. Where there are two CPUs
+or more, every stream pins the runner to a CPU of its own and the sender and
+receiver processes to the others (``cpus``), as on a rig PC whose
+interrogator and sound engine are other machines or cores.
 Latency is from the sender's send (the packet's t_ns, CLOCK_MONOTONIC) to the
 receiver's arrival of the matching /probability message (the same clock).
 """
@@ -48,10 +62,14 @@ from contactguard.io import write_json_atomically
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 
+# runner.stream.busy_poll_s for the busy-poll streams: a little above the 1 ms period
+BUSY_POLL_S = 0.002
+
 FEATURES: dict[str, dict[str, Any]] = {
     "raw": {"raw": True},
-    # the lags that cut the out-of-fold p95 detection latency from 100 to 60 ms
-    "temporal": {"raw": False, "shape": True, "temporal": {"lags_ms": [100, 250]}},
+    # the default features (conf/align): the shape profile and its changes over
+    # 20/50/100/250 ms, chosen by out-of-fold latency (docs/labels.md)
+    "temporal": {"raw": False, "shape": True, "temporal": {"lags_ms": [20, 50, 100, 250]}},
 }
 
 
@@ -144,8 +162,29 @@ def candidates(clf: Any, onnx_bytes: bytes, x: np.ndarray, y: np.ndarray, n: int
 # ---------------------------------------------------------------- processes
 
 
-def _sender(port: int, rate_hz: float, duration_s: float, malformed: float, values: np.ndarray, ready: Any, result: Any) -> None:
+def _pin(cpus: set[int] | None) -> None:
+    if cpus and hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, cpus)
+
+
+def _cpu_split() -> tuple[set[int] | None, set[int] | None]:
+    """(the sender's and receiver's CPUs, the runner's) with the runner on a core
+    of its own, as on a rig PC where the interrogator and the sound engine are
+    elsewhere; (None, None) where there is one CPU or no affinity."""
+    if not hasattr(os, "sched_getaffinity"):
+        return None, None
+    cpus = sorted(os.sched_getaffinity(0))
+    if len(cpus) < 2:
+        return None, None
+    return set(cpus[:-1]), {cpus[-1]}
+
+
+def _sender(
+    port: int, rate_hz: float, duration_s: float, malformed: float, values: np.ndarray, ready: Any, result: Any, cpus: set[int] | None = None,
+) -> None:
     from contactguard.online import packet
+
+    _pin(cpus)
 
     rng = np.random.default_rng(2)
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -187,7 +226,8 @@ def _sender(port: int, rate_hz: float, duration_s: float, malformed: float, valu
     })
 
 
-def _receiver(port_q: Any, capacity: int, prefix: str, done: Any, result: Any) -> None:
+def _receiver(port_q: Any, capacity: int, prefix: str, done: Any, result: Any, cpus: set[int] | None = None) -> None:
+    _pin(cpus)
     rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     rx.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 4 << 20)
     rx.bind(("127.0.0.1", 0))
@@ -274,11 +314,13 @@ def feature_paths(onnx_bytes: bytes, channels: list[str], spec: dict[str, Any], 
 
 
 def _time_parts(detector: Any) -> dict[str, list[int]]:
-    """Wrap the detector's two per-sample calls (features with the temporal
-    window into the predictor's input; the tree walk) with timers, so that a
-    stream measures each inside the live loop, after the loop's wait, as the
-    runner calls them. The wrappers add a Python call each, so the stream's
-    own step time is reported from an unwrapped run."""
+    """Wrap the detector's per-sample calls (features with the temporal window
+    into the predictor's input; the classifier's tree walk; with a location
+    or force regressor, the regressors' walks, which run only while the
+    state is collision) with timers, so that a stream measures each inside
+    the live loop, after the loop's wait, as the runner calls them. The
+    wrappers add a Python call each, so the stream's own step time is
+    reported from an unwrapped run."""
     perf = time.perf_counter_ns
     out: dict[str, list[int]] = {"features": [], "model": []}
     update, predict = detector._update, detector._predict
@@ -295,6 +337,16 @@ def _time_parts(detector: Any) -> dict[str, list[int]]:
         return p
 
     detector._update, detector._predict = timed_update, timed_predict
+    if detector.has_location:
+        out["regressors"] = []
+        where = detector._where
+
+        def timed_where(_f: Any = where, _a: Any = out["regressors"].append) -> None:
+            t0 = perf()
+            _f()
+            _a(perf() - t0)
+
+        detector._where = timed_where
     return out
 
 
@@ -303,39 +355,50 @@ def _pcts(ns: Any) -> dict[str, float]:
     return {"p50": round(float(np.percentile(a, 50)), 2), "p99": round(float(np.percentile(a, 99)), 2), "max": round(float(a.max()), 2), "n": int(a.size)}
 
 
-def _parts(parts: dict[str, list[int]]) -> dict[str, Any]:
-    out = {k: _pcts(v) for k, v in parts.items()}
+def _parts(parts: dict[str, list[int]], states: np.ndarray | None = None) -> dict[str, Any]:
+    out = {k: _pcts(v) for k, v in parts.items() if len(v)}
     n = min(len(parts["features"]), len(parts["model"]))  # one of each per scored sample
-    out["features_plus_model"] = _pcts(np.asarray(parts["features"][:n]) + np.asarray(parts["model"][:n]))
+    both = np.asarray(parts["features"][:n]) + np.asarray(parts["model"][:n])
+    out["features_plus_model"] = _pcts(both)
+    if "regressors" in parts and len(parts["regressors"]) >= n:
+        # every model together: the regressors run only while the state is collision
+        every = both + np.asarray(parts["regressors"][:n])
+        out["features_plus_all_models"] = _pcts(every)
+        if states is not None and states[:n].any():
+            out["features_plus_all_models_in_collision"] = _pcts(every[states[:n].astype(bool)])
+            out["collision_share"] = round(float(states[:n].mean()), 3)
     return out
 
 
 def stream(
-    onnx_bytes: bytes, channels: list[str], spec: dict[str, Any], values: np.ndarray, rate_hz: float, duration_s: float, malformed: float,
-    kernel: bool | None = None, split: bool = False,
+    model: Any, values: np.ndarray, rate_hz: float, duration_s: float, malformed: float, kernel: bool | None = None, split: bool = False,
+    busy_poll_s: float = 0.0, pin: bool = True,
 ) -> dict[str, Any]:
+    """Stream ``values`` ((n, C) nm, cycled) at ``rate_hz`` from a sender
+    process through a runner with ``model`` (a ModelArtifact) to a receiver process."""
     from contactguard.online.config import RunnerConfig
     from contactguard.online.osc import OscOut
     from contactguard.online.runner import Detector, Runner, build_detector
     from contactguard.online.sources import UdpSource
 
     ctx = mp.get_context("spawn")
-    cfg = RunnerConfig(model_uri="bench")
-    # the plausibility range, as train records it: the wavelengths the model was trained on
-    seen = {"min": values.min(axis=0).tolist(), "max": values.max(axis=0).tolist()}
-    model = _model(onnx_bytes, channels, spec, seen)
+    cfg = RunnerConfig(model_uri="bench", stream={"busy_poll_s": busy_poll_s})
+    channels = model.channel_names
     detector, notes = build_detector(model, cfg)
     if kernel is not None:
         detector = Detector(model, detector.predictor, detector.thresholds, detector.guard, detector.max_clock_jump_ns, kernel=kernel)
     parts = _time_parts(detector) if split else None
     port_q, results, done, ready = ctx.Queue(), ctx.Queue(), ctx.Event(), ctx.Event()
     n = int(rate_hz * duration_s)
-    rec = ctx.Process(target=_receiver, args=(port_q, n + 10, cfg.osc.prefix, done, results))
+    others, own = _cpu_split() if pin else (None, None)
+    rec = ctx.Process(target=_receiver, args=(port_q, n + 10, cfg.osc.prefix, done, results, others))
     rec.start()
     osc_port = port_q.get(timeout=30)
     src = UdpSource("127.0.0.1", 0, len(channels))
-    snd = ctx.Process(target=_sender, args=(src.address[1], rate_hz, duration_s, malformed, values, ready, results))
+    snd = ctx.Process(target=_sender, args=(src.address[1], rate_hz, duration_s, malformed, values, ready, results, others))
     snd.start()
+    before = os.sched_getaffinity(0) if own else None
+    _pin(own)
     runner = Runner(detector, src, OscOut("127.0.0.1", osc_port, cfg.osc.prefix), cfg, trace=True, timing=True)
     load_before = os.getloadavg()
     import threading
@@ -347,7 +410,10 @@ def stream(
 
     threading.Thread(target=stopper, daemon=True).start()
     ready.set()
-    stats = runner.run(duration_s=duration_s + 90)
+    try:
+        stats = runner.run(duration_s=duration_s + 90)
+    finally:
+        _pin(before)
     load_after = os.getloadavg()
     time.sleep(0.3)
     done.set()
@@ -393,7 +459,8 @@ def stream(
             "matched_by_order": lost == 0 and rec_res["probabilities_received"] == scored,
         },
         "step_us": {"p50": round(float(np.percentile(step_us, 50)), 2), "p99": round(float(np.percentile(step_us, 99)), 2), "max": round(float(step_us.max()), 2)},
-        **({"parts_us": _parts(parts)} if parts is not None else {}),
+        **({"parts_us": _parts(parts, np.asarray(runner.trace_state))} if parts is not None else {}),
+        "cpus": {"runner": sorted(own), "sender_and_receiver": sorted(others)} if own else "not pinned",
         "predictor": detector.predictor.name,
         "features_path": "numpy" if detector._kernel is None else "numba kernel",
         "notes": notes,
@@ -401,6 +468,50 @@ def stream(
         "loadavg_before": load_before,
         "loadavg_after": load_after,
     }
+
+
+def pipeline_model(choice: str) -> tuple[Path, Any, np.ndarray, str] | None:
+    """The model folder ``choice`` (auto: the winner the pipeline chose, when it
+    has run) and the unseen sessions' FBG samples (data/interim) to stream through it."""
+    import pandas as pd
+
+    from contactguard import artifact
+    from contactguard.io import read_json
+
+    if choice == "none":
+        return None
+    if choice == "auto":
+        if not (paths.REPORTS / "metrics.json").exists() or not paths.FBG.exists():
+            print("no pipeline run here (reports/metrics.json, data/interim/fbg.parquet): the pipeline's model is not streamed", flush=True)
+            return None
+        winner = next((k for k, v in read_json(paths.REPORTS / "metrics.json").items() if isinstance(v, dict) and v.get("winner")), None)
+        if winner is None or not (paths.MODELS / winner).is_dir():
+            print("the pipeline chose no winner (or its folder is missing): the pipeline's model is not streamed", flush=True)
+            return None
+        folder = paths.MODELS / winner
+    else:
+        folder = Path(choice)
+    model = artifact.load(folder)
+    sessions = pd.read_parquet(paths.SESSIONS)
+    unseen = sessions.loc[sessions["role"] == "unseen", "session_id"].tolist()
+    fbg = pd.read_parquet(paths.FBG, columns=["session_id", "t_ns", *model.channel_names])
+    fbg = fbg[fbg["session_id"].isin(unseen)]
+    values = np.ascontiguousarray(fbg[model.channel_names].to_numpy(np.float64))
+    what = f"the unseen sessions' FBG samples ({len(unseen)} sessions, {len(values)} samples at 100 Hz, in order), sent at the stream's rate"
+    return folder, model, values, what
+
+
+def _describe(model: Any) -> dict[str, Any]:
+    from contactguard.online.predictor import parse_forest, parse_regressor
+
+    forest = parse_forest(model.onnx_bytes)
+    out: dict[str, Any] = {
+        "library": model.meta.library, "features": len(model.feature_columns), "classifier_trees": len(forest.roots), "classifier_depth": forest.depth,
+    }
+    for name in model.targets:
+        reg = parse_regressor(model.onnx_bytes, name)
+        out[f"{name}_trees"], out[f"{name}_depth"] = len(reg.roots), reg.depth
+    return out
 
 
 def main(argv: list[str]) -> int:
@@ -411,6 +522,10 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--features", choices=sorted(FEATURES), default="temporal")
     ap.add_argument("--out", type=Path, default=paths.BENCH / "runner.json")
     ap.add_argument("--numpy-too", action="store_true", help="also stream through the numpy feature path, for comparison")
+    ap.add_argument(
+        "--pipeline-model", default="auto",
+        help="also stream an unseen recording through this model folder (auto: models/<winner> of reports/metrics.json, when the pipeline has run; none: skip)",
+    )
     args = ap.parse_args(argv)
     import tempfile
 
@@ -420,6 +535,8 @@ def main(argv: list[str]) -> int:
         spec = FEATURES[args.features]
         clf, onnx_bytes, x, y, channels, w = _train(spec)
         train_s = time.perf_counter() - t0
+        # the plausibility range, as train records it: the wavelengths the model was trained on
+        model = _model(onnx_bytes, channels, spec, {"min": w.min(axis=0).tolist(), "max": w.max(axis=0).tolist()})
         cands = candidates(clf, onnx_bytes, x, y)
         for name, r in cands.items():
             print(f"{name:48s} {r}", flush=True)
@@ -427,13 +544,26 @@ def main(argv: list[str]) -> int:
         print("feature paths", paths_us, flush=True)
         extra: dict[str, Any] = {"feature_paths_us": paths_us}
         if args.numpy_too:
-            extra["stream_numpy_path"] = stream(onnx_bytes, channels, spec, w, args.rate, args.duration, args.malformed, kernel=False)
+            extra["stream_numpy_path"] = stream(model, w, args.rate, args.duration, args.malformed, kernel=False)
             print("numpy path", {k: extra["stream_numpy_path"][k] for k in ("lost", "latency_ms", "step_us", "loadavg_before", "loadavg_after")}, flush=True)
-        result = stream(onnx_bytes, channels, spec, w, args.rate, args.duration, args.malformed)
-        # the same stream again with the features and the model timed apart, inside the live loop
-        split = stream(onnx_bytes, channels, spec, w, args.rate, args.duration, args.malformed, split=True)
-        extra["stream_parts_timed"] = {k: split[k] for k in ("lost", "step_us", "parts_us", "loadavg_before", "loadavg_after")}
-        print("parts inside the loop", extra["stream_parts_timed"], flush=True)
+        result = stream(model, w, args.rate, args.duration, args.malformed)
+        # the same stream again with the features and the model timed apart,
+        # inside the live loop: blocking between samples (the default), then
+        # polling without blocking (runner.stream.busy_poll_s), side by side
+        keys = ("lost", "step_us", "parts_us", "latency_ms", "cpus", "loadavg_before", "loadavg_after")
+        pipeline = pipeline_model(args.pipeline_model)
+        for busy, suffix in ((0.0, ""), (BUSY_POLL_S, "_busy_poll")):
+            split = stream(model, w, args.rate, args.duration, args.malformed, split=True, busy_poll_s=busy)
+            extra[f"stream_parts_timed{suffix}"] = {"busy_poll_s": busy, **{k: split[k] for k in keys}}
+            print(f"parts inside the loop{suffix}", extra[f"stream_parts_timed{suffix}"], flush=True)
+            if pipeline is not None:
+                folder, model_p, values_p, what = pipeline
+                run = stream(model_p, values_p, args.rate, args.duration, args.malformed, split=True, busy_poll_s=busy)
+                extra[f"pipeline_model_stream{suffix}"] = {
+                    "model": str(folder), "recording": what, **_describe(model_p), "busy_poll_s": busy,
+                    **{k: run[k] for k in (*keys, "predictor", "notes")},
+                }
+                print(f"the pipeline's model inside the loop{suffix}", extra[f"pipeline_model_stream{suffix}"], flush=True)
     report = {
         "machine": {"cpus": os.cpu_count(), "platform": sys.platform},
         "model": {"kind": "sklearn GradientBoostingClassifier", "n_estimators": 500, "max_depth": 3, "features": x.shape[1], "feature_spec": spec, "train_s": round(train_s, 2)},

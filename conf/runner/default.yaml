@@ -20,6 +20,9 @@ stream:
   lsl_name: contactguard-fbg
   # device time stepping back, or ahead of the runner's clock by more: a clock jump (new segment)
   max_clock_jump_s: 2.0
+  # live sources: poll without blocking for up to this long before blocking (0: block);
+  # keeps the core and caches warm between samples at the cost of that core (docs/online.md)
+  busy_poll_s: 0.0
 osc:
   host: 127.0.0.1
   port: 9001

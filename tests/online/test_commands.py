@@ -175,6 +175,11 @@ def test_allow_from_on_the_command_line_drops_other_senders(tiny_model: TinyMode
     assert stats["dropped"].get("not_allowed") == 5 and stats["received"] == 3
 
 
+def test_a_negative_busy_poll_is_refused_in_one_line(tmp_path: Path) -> None:
+    line = _one_error_line(_cli(["run", "--busy-poll", "-0.001", "--model", str(tmp_path / "no-model")], tmp_path))
+    assert "busy_poll_s" in line and "no-model" not in line
+
+
 def test_an_allow_from_that_is_not_an_address_is_refused_in_one_line(tmp_path: Path) -> None:
     line = _one_error_line(_cli(["run", "--allow-from", "rig-pc", "--model", str(tmp_path / "no-model")], tmp_path))
     assert "allow_from" in line and "'rig-pc' is not an IP address" in line

@@ -151,9 +151,11 @@ def _wait_for(pred, timeout_s: float = 3.0) -> bool:  # noqa: ANN001
     return False
 
 
-def test_udp_round_trip_with_every_kind_of_bad_packet(tiny_model: TinyModel, receiver: Receiver) -> None:
+# busy_poll_s: the runner polls without blocking between samples; it must hear the same
+@pytest.mark.parametrize("busy_poll_s", [0.0, 0.002])
+def test_udp_round_trip_with_every_kind_of_bad_packet(tiny_model: TinyModel, receiver: Receiver, busy_poll_s: float) -> None:
     model = load_model(str(tiny_model.folder))
-    cfg = _cfg(sensor_timeout_s=0.5)
+    cfg = _cfg(sensor_timeout_s=0.5, stream={"busy_poll_s": busy_poll_s})
     detector, _ = build_detector(model, cfg)
     src = UdpSource("127.0.0.1", 0, len(tiny_model.channel_names))
     runner = Runner(detector, src, OscOut("127.0.0.1", receiver.port, PREFIX), cfg)
@@ -217,9 +219,11 @@ def test_heartbeat_ten_a_second_and_status_once_a_second_without_input(tiny_mode
     assert receiver.values("probability") == []
 
 
-def test_silent_sensor_is_reported_lost_within_its_timeout(tiny_model: TinyModel, receiver: Receiver) -> None:
+# a busy poll longer than the sensor timeout must not delay the watchdog
+@pytest.mark.parametrize("busy_poll_s", [0.0, 0.5])
+def test_silent_sensor_is_reported_lost_within_its_timeout(tiny_model: TinyModel, receiver: Receiver, busy_poll_s: float) -> None:
     model = load_model(str(tiny_model.folder))
-    cfg = _cfg(sensor_timeout_s=0.05)
+    cfg = _cfg(sensor_timeout_s=0.05, stream={"busy_poll_s": busy_poll_s})
     detector, _ = build_detector(model, cfg)
     src = UdpSource("127.0.0.1", 0, 9)
     runner = Runner(detector, src, OscOut("127.0.0.1", receiver.port), cfg)

@@ -97,6 +97,10 @@ def register(app: typer.Typer) -> None:
         duration: Annotated[float | None, typer.Option(help="stop after this many seconds")] = None,
         predictor: Annotated[str | None, typer.Option(help="auto, numba, numpy or onnxruntime")] = None,
         allow_from: Annotated[list[str] | None, typer.Option("--allow-from", help="accept packets only from this sender IP address (repeat for more; udp, osc)")] = None,
+        busy_poll: Annotated[
+            float | None,
+            typer.Option(help="poll the source without blocking for up to this many seconds between samples: warmer caches, one busy core (runner.stream.busy_poll_s; e.g. 0.002 at 1 kHz)"),
+        ] = None,
         play: Annotated[bool, typer.Option(help="also play the built-in sound live (needs sounddevice)")] = False,
     ) -> None:
         """Stream FBG samples through the champion model and send OSC (Ctrl-C stops)."""
@@ -121,6 +125,7 @@ def register(app: typer.Typer) -> None:
                 "stream.replay_path": str(replay) if replay is not None else None,
                 "stream.replay_speed": speed, "osc.host": osc_host, "osc.port": osc_port,
                 "stream.allow_from": allow_from or None,
+                "stream.busy_poll_s": busy_poll,
             },
         )
         stream = cfg.stream
@@ -155,7 +160,8 @@ def register(app: typer.Typer) -> None:
             player = LivePlayer(cfg.sound)
             player.open()
         runner = Runner(detector, src, out, cfg, on_update=player.update if player else None)
-        console.print(f"listening: {where}; OSC to {cfg.osc.host}:{cfg.osc.port}{cfg.osc.prefix}/...")
+        polling = f"; polling without blocking for up to {stream.busy_poll_s * 1e3:g} ms between samples" if stream.busy_poll_s and stream.kind != "replay" else ""
+        console.print(f"listening: {where}; OSC to {cfg.osc.host}:{cfg.osc.port}{cfg.osc.prefix}/...{polling}")
         stopped_by: dict[str, int] = {}
         try:
             with _stop_on_signals(runner) as stopped_by:

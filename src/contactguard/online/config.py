@@ -51,6 +51,13 @@ class StreamConfig(Section):
     # device time must advance with the runner's own clock: a step backwards, or
     # one this much beyond the runner's, is a clock jump (a new segment)
     max_clock_jump_s: float = Field(default=2.0, gt=0)
+    # a live source: after each wait's start, poll without blocking for up to
+    # this long before blocking for the rest of the wait (0: always block).
+    # Spinning keeps the runner's core and caches warm between samples (the
+    # features and model p99 inside the 1 kHz loop: docs/online.md) at the
+    # cost of that core: set it a little above the sample period on a rig PC
+    # with a core to spare, e.g. 0.002 at 1 kHz
+    busy_poll_s: float = Field(default=0.0, ge=0, le=1.0)
 
     @field_validator("allow_from")
     @classmethod

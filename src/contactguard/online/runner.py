@@ -293,6 +293,7 @@ class Runner:
         self.heartbeat_ns = int(1e9 / cfg.heartbeat_hz)
         self.status_ns = int(cfg.status_repeat_s * 1e9)
         self.fault_after = cfg.plausibility.fault_after_samples
+        self.busy_poll_ns = int(cfg.stream.busy_poll_s * 1e9)
         self.trace = trace
         self.trace_t: list[int] = []
         self.trace_p: list[float] = []
@@ -345,6 +346,9 @@ class Runner:
         trace, timing, on_update = self.trace, self.timing, self.on_update
         tt, tp, ts, step_ns = self.trace_t, self.trace_p, self.trace_state, self.step_ns
         timeout_ns, hb_ns, status_ns, fault_after = self.timeout_ns, self.heartbeat_ns, self.status_ns, self.fault_after
+        receive = src.receive
+        # a replay is its own clock: only a live source is polled
+        spin_ns = self.busy_poll_ns if live else 0
         stats = self.stats
         start = self._start_ns = clock()
         end = start + int(duration_s * 1e9) if duration_s is not None else None
@@ -389,7 +393,18 @@ class Runner:
                             on_update(0.0, bool(state), False)
                     elif lost_at < deadline:
                         deadline = lost_at
-                r = src.receive((deadline - now) / 1e9)
+                if spin_ns:
+                    # poll without blocking until spin_end, then block for what is left of the wait
+                    spin_end = now + spin_ns if now + spin_ns < deadline else deadline
+                    r = receive(0.0)
+                    while not r and clock() < spin_end:
+                        r = receive(0.0)
+                    if not r:
+                        left = deadline - clock()
+                        if left > 0:
+                            r = receive(left / 1e9)
+                else:
+                    r = receive((deadline - now) / 1e9)
                 if r == 1:
                     now = last_any = clock()
                     if timing:
