@@ -194,6 +194,7 @@ vision:
   centreline_band_px: 5
   skip_undecodable: false
   figure_frames: 4
+  workers: 2
 align:
   tolerance_s: 0.05
   direction: nearest

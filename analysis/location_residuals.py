@@ -53,6 +53,7 @@ import pandas as pd
 
 from contactguard import paths
 from contactguard.config import load_params
+from contactguard.dataset.actuation import merge_actuation, motor_names_of
 from contactguard.dataset.config import FeatureSpec
 from contactguard.errors import DatasetError
 from contactguard.io import write_json_atomically
@@ -76,17 +77,20 @@ def design(d: pd.DataFrame) -> np.ndarray:
 
 
 def with_bending_and_motors(table: pd.DataFrame, fbg: pd.DataFrame, motors: pd.DataFrame, spec: FeatureSpec, channels: list[str]) -> pd.DataFrame:
-    """``table``'s rows with the bending features and the latest motor state (within 5 ms) at each."""
+    """``table``'s rows that have a motor state, with the bending features and
+    the motor positions and tensions (``merge_actuation``, as ``align``)."""
     bend = stream_features(table, fbg, spec, channels)
     table = pd.concat([table.reset_index(drop=True), bend.reset_index(drop=True)], axis=1)
+    recorded = FeatureSpec(actuation=True, actuation_signals=("position", "tension"))
+    names = motor_names_of(motors)
+    if names != ["left", "right"]:
+        raise DatasetError(f"location_residuals: {paths.MOTORS} has motors {names}; the cable model here is the rig's two, left and right")
     by = dict(tuple(motors.groupby("session_id", sort=False)))
     parts = []
     for sid, rows in table.groupby("session_id", sort=False):
-        if sid not in by:
-            raise DatasetError(f"location_residuals: session {sid} has no motor state in {paths.MOTORS}; it needs recorded tensions")
-        m = by[sid].drop(columns="session_id").sort_values("t_ns")
-        parts.append(pd.merge_asof(rows.sort_values("t_ns"), m, on="t_ns", direction="backward", tolerance=5_000_000))
-    return pd.concat(parts, ignore_index=True).dropna(subset=ACTUATION)
+        block, has = merge_actuation(rows["t_ns"].to_numpy(np.int64), by.get(sid), recorded, names, str(sid))
+        parts.append(pd.concat([rows[has].reset_index(drop=True), block], axis=1))
+    return pd.concat(parts, ignore_index=True)
 
 
 def add_residuals(d: pd.DataFrame, bend_cols: list[str], coef: np.ndarray) -> list[str]:

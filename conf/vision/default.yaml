@@ -25,3 +25,4 @@ cm_length_mm: 35.0        # the CM's length from the base: arc lengths are clipp
 centreline_band_px: 5     # the CM's centreline: one centroid per 5 px of the wavefront from the base
 skip_undecodable: false
 figure_frames: 4
+workers: 2                # the label stage's processes, one core each; the labels do not depend on it

@@ -57,7 +57,7 @@ def write_json_atomically(obj: Any, path: str | os.PathLike[str]) -> Path:
 
 TIMING_KEYS = frozenset(
     {"wall_s", "solve_s", "render_s", "write_s", "elapsed_s", "labelling_time_s",
-     "solves_per_s", "mb_per_s", "messages_per_s", "frames_per_s",
+     "solves_per_s", "mb_per_s", "messages_per_s", "frames_per_s", "frames_per_s_per_worker",
      # tune: a fit's, a cross-validation's and the search's time
      "fit_time_s", "cv_time_s", "wall_time_s"}
 )

@@ -53,6 +53,23 @@ def test_undecodable_frame_names_session_and_frame(session: sy.SyntheticSession,
     assert labels["valid"].tolist() == [True, True, False, True, True]
 
 
+def test_labels_in_two_worker_processes_equal_those_of_one(session: sy.SyntheticSession, cfg) -> None:  # type: ignore[no-untyped-def]
+    batches = [session.frames.iloc[i : i + 40] for i in range(0, len(session.frames), 40)]
+    one = label_frames(iter(batches), cfg, total=len(session.frames), progress=False, workers=1)
+    two = label_frames(iter(batches), cfg, total=len(session.frames), progress=False, workers=2)
+    assert len(batches) > 4 and len(two) == len(session.frames)
+    pd.testing.assert_frame_equal(one, two)
+
+
+def test_an_undecodable_frame_in_a_worker_process_names_session_and_frame(session: sy.SyntheticSession, cfg) -> None:  # type: ignore[no-untyped-def]
+    frames = session.frames.head(30).copy()
+    frames.at[17, "data"] = b"not an image"
+    with pytest.raises(RecordingError) as err:
+        label_frames(iter([frames.iloc[:10], frames.iloc[10:20], frames.iloc[20:]]), cfg, progress=False, source="frames.parquet", workers=2)
+    msg = str(err.value)
+    assert "frames.parquet" in msg and "session s0 frame 17" in msg and "\n" not in msg
+
+
 def test_missing_column_is_named(cfg) -> None:  # type: ignore[no-untyped-def]
     with pytest.raises(RecordingError, match="frame_index"):
         label_frames(pd.DataFrame({"session_id": [], "t_ns": [], "data": []}), cfg, source="frames.parquet")

@@ -39,11 +39,11 @@ def run(params: Any, *, progress: bool | None = None, log_mlflow: bool = True) -
     from contactguard.vision.quality import measure
 
     cfg = params.vision
-    cv2.setNumThreads(1)  # one core, as the throughput figure claims
+    cv2.setNumThreads(1)  # one core per process, so frames_per_s_per_worker is one core's
     sessions = read_sessions(paths.SESSIONS)
     total, batches = iter_frame_batches(paths.FRAMES)
     t0 = time.perf_counter()
-    labels = label_frames(batches, cfg, total=total, progress=progress, source=str(paths.FRAMES))
+    labels = label_frames(batches, cfg, total=total, progress=progress, source=str(paths.FRAMES), workers=cfg.workers)
     elapsed = time.perf_counter() - t0
     write_table_atomically(labels, paths.LABELS)
 
@@ -57,6 +57,7 @@ def run(params: Any, *, progress: bool | None = None, log_mlflow: bool = True) -
         "valid_frames": int(labels["valid"].sum()),
         "collision_frames": int(labels["collision"].sum()),
         "frames_per_s": len(labels) / elapsed if elapsed > 0 else None,
+        "frames_per_s_per_worker": len(labels) / elapsed / cfg.workers if elapsed > 0 else None,
         "labelling_time_s": elapsed,
         "sessions": int(labels["session_id"].nunique()),
         **quality,

@@ -85,7 +85,7 @@ def fit_model(params: StageParams, library: str, data: OfflineData, report: dict
     native_p = learner.predict_proba(data.X)
     max_diff = check_parity(library, native_p, onnx_proba(onnx_model, data.X))
     # location and force regressors join the classifier's graph: one model.onnx
-    fitted = fit_targets(library, data, params.model.regression, params.seed, params.model.n_threads)
+    fitted = fit_targets(library, data, params.model.regression, params.seed, params.model.n_threads, workers=params.tune.local_workers)
     if fitted:
         onnx_model = merge_outputs(onnx_model, {f.name: f.onnx for f in fitted})
         # the merged graph computes the same probabilities and values

@@ -117,16 +117,17 @@ def fit_target(library: str, name: str, data: OfflineData, cfg: RegressionConfig
     return FittedTarget(name, model, info, {"fit_time_s": fit_s, "search_time_s": search_s})
 
 
-def fit_targets(library: str, data: OfflineData, cfg: RegressionConfig, seed: int, n_threads: int) -> list[FittedTarget]:
-    """Every target the dataset labels (location, and force where it has a force label)."""
+def fit_targets(library: str, data: OfflineData, cfg: RegressionConfig, seed: int, n_threads: int, workers: int = 1) -> list[FittedTarget]:
+    """Every target the dataset labels (location, and force where it has a force
+    label), ``workers`` targets at a time (threads: the libraries release the
+    GIL while building trees; each fit is seeded, so the results do not depend on it)."""
     if not cfg.enabled:
         return []
+    from joblib import Parallel, delayed
+
     force_label = data.spec.get("force_label")
-    out = []
-    for name in TARGETS:
-        if name == "force" and not force_label:
-            continue
-        fitted = fit_target(library, name, data, cfg, seed, n_threads)
-        if fitted is not None:
-            out.append(fitted)
-    return out
+    names = [name for name in TARGETS if name != "force" or force_label]
+    fitted = Parallel(n_jobs=min(workers, len(names)) or 1, prefer="threads")(
+        delayed(fit_target)(library, name, data, cfg, seed, n_threads) for name in names
+    )
+    return [f for f in fitted if f is not None]

@@ -69,3 +69,6 @@ class VisionConfig(Section):
     skip_undecodable: bool = False
     # The figure (reports/figures/labels.png): this many clear and collision frames.
     figure_frames: int = Field(default=4, ge=1, le=12)
+    # The label stage labels the frames in this many processes, one core each
+    # (the labels do not depend on it).
+    workers: int = Field(default=1, ge=1)

@@ -60,6 +60,66 @@ def iter_frame_batches(path: str | os.PathLike[str], batch_rows: int = 1024) -> 
     return pf.metadata.num_rows, batches()
 
 
+def _label_batch(seg: Segmenter, batch: pd.DataFrame, skip_undecodable: bool, source: str) -> list[FrameLabel]:
+    rows: list[FrameLabel] = []
+    for s, i, data in zip(batch["session_id"].to_numpy(), batch["frame_index"].to_numpy(), batch["data"].to_numpy()):
+        grey = decode_grey(data) if isinstance(data, bytes | bytearray | memoryview) else None
+        if grey is None:
+            if not skip_undecodable:
+                raise RecordingError(
+                    f"{source}: session {s} frame {i}: the image cannot be decoded as PNG or JPEG; "
+                    "re-run ingest, or set vision.skip_undecodable=true to label it invalid"
+                )
+            rows.append(INVALID)
+        else:
+            rows.append(seg.label(grey))
+    return rows
+
+
+# one segmenter per worker process, built once by the pool's initializer
+_WORKER: tuple[Segmenter, bool, str] | None = None
+
+
+def _init_worker(cfg: VisionConfig, source: str) -> None:
+    import cv2
+
+    global _WORKER
+    cv2.setNumThreads(1)  # one core per worker
+    _WORKER = (Segmenter.from_config(cfg), cfg.skip_undecodable, source)
+
+
+def _label_in_worker(batch: pd.DataFrame) -> list[FrameLabel]:
+    assert _WORKER is not None
+    return _label_batch(_WORKER[0], batch, _WORKER[1], _WORKER[2])
+
+
+def _labelled(batches: Iterable[pd.DataFrame], cfg: VisionConfig, workers: int, source: str) -> Iterator[tuple[pd.DataFrame, list[FrameLabel]]]:
+    """Each batch with its labels, in order: here, or in ``workers`` processes
+    with at most two batches each in flight (images never all in memory)."""
+    if workers <= 1:
+        seg = Segmenter.from_config(cfg)
+        for batch in batches:
+            yield batch, _label_batch(seg, batch, cfg.skip_undecodable, source)
+        return
+    import multiprocessing
+    from collections import deque
+    from concurrent.futures import ProcessPoolExecutor
+
+    # spawn, not fork: a forked child of a process whose OpenCV thread pool
+    # has run can deadlock in its first cv2 call
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(cfg, source)) as pool:
+        pending: deque = deque()
+        for batch in batches:
+            pending.append((batch, pool.submit(_label_in_worker, batch.drop(columns=["t_ns"]))))
+            if len(pending) >= 2 * workers:
+                done, future = pending.popleft()
+                yield done, future.result()
+        while pending:
+            done, future = pending.popleft()
+            yield done, future.result()
+
+
 def label_frames(
     frames: pd.DataFrame | Iterable[pd.DataFrame],
     cfg: VisionConfig,
@@ -67,12 +127,14 @@ def label_frames(
     total: int | None = None,
     progress: bool | None = None,
     source: str = "frames",
+    workers: int = 1,
 ) -> pd.DataFrame:
     """Label every frame; ``frames`` is one table or an iterable of batches of it.
 
     ``progress=None`` shows a bar only on a terminal. Raises RecordingError
     naming the session and frame when an image cannot be decoded (unless
-    ``cfg.skip_undecodable``, which labels it invalid).
+    ``cfg.skip_undecodable``, which labels it invalid). ``workers`` > 1 labels
+    the batches in that many processes, one core each; the labels are the same.
     """
     batches: Iterable[pd.DataFrame]
     if isinstance(frames, pd.DataFrame):
@@ -80,7 +142,6 @@ def label_frames(
         batches, total = [frames], len(frames)
     else:
         batches = frames
-    seg = Segmenter.from_config(cfg)
     sids: list[np.ndarray] = []
     idxs: list[np.ndarray] = []
     tns: list[np.ndarray] = []
@@ -90,22 +151,10 @@ def label_frames(
 
     with Progress(disable=not show, transient=False) as bar:
         task = bar.add_task("labelling frames", total=total)
-        for batch in batches:
-            sid = batch["session_id"].to_numpy()
-            fidx = batch["frame_index"].to_numpy()
-            for s, i, data in zip(sid, fidx, batch["data"].to_numpy()):
-                grey = decode_grey(data) if isinstance(data, bytes | bytearray | memoryview) else None
-                if grey is None:
-                    if not cfg.skip_undecodable:
-                        raise RecordingError(
-                            f"{source}: session {s} frame {i}: the image cannot be decoded as PNG or JPEG; "
-                            "re-run ingest, or set vision.skip_undecodable=true to label it invalid"
-                        )
-                    rows.append(INVALID)
-                else:
-                    rows.append(seg.label(grey))
-            sids.append(sid)
-            idxs.append(fidx)
+        for batch, labels in _labelled(batches, cfg, workers, source):
+            rows += labels
+            sids.append(batch["session_id"].to_numpy())
+            idxs.append(batch["frame_index"].to_numpy())
             tns.append(batch["t_ns"].to_numpy())
             bar.advance(task, len(batch))
     return _to_table(sids, idxs, tns, rows, cfg.px_per_mm)
