@@ -4,7 +4,7 @@ OSC receiver process, with 1 % malformed packets mixed in.
 
 Writes reports/bench/runner.json. Usage:
     python benchmarks/bench_runner.py [--duration 60] [--rate 1000] [--malformed 0.01] [--features raw|temporal] [--numpy-too]
-        [--pipeline-model auto|none|MODEL_DIR]
+        [--pipeline-model auto|none|MODEL_DIR] [--repeat 1]
 
 The model is the paper's configuration (sklearn GradientBoostingClassifier,
 500 trees, depth 3, learning rate 0.6, log2 features) trained on synthetic
@@ -514,6 +514,15 @@ def _describe(model: Any) -> dict[str, Any]:
     return out
 
 
+def _p99s(timed: dict[str, Any]) -> dict[str, Any]:
+    """One timed stream's p99s (µs; end to end in ms) and its lost count."""
+    return {
+        "lost": timed["lost"], "end_to_end_p99_ms": timed["latency_ms"]["p99"], "step_p99_us": timed["step_us"]["p99"],
+        **{f"{part}_p99_us": v["p99"] for part, v in timed["parts_us"].items() if isinstance(v, dict)},
+        "loadavg_before": timed["loadavg_before"][0],
+    }
+
+
 def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser()
     ap.add_argument("--duration", type=float, default=60.0)
@@ -526,7 +535,10 @@ def main(argv: list[str]) -> int:
         "--pipeline-model", default="auto",
         help="also stream an unseen recording through this model folder (auto: models/<winner> of reports/metrics.json, when the pipeline has run; none: skip)",
     )
+    ap.add_argument("--repeat", type=int, default=1, help="rounds of the timed streams (both ways, each model), interleaved; every round's p99s in timed_rounds")
     args = ap.parse_args(argv)
+    if args.repeat < 1:
+        ap.error("--repeat must be at least 1")
     import tempfile
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -550,20 +562,26 @@ def main(argv: list[str]) -> int:
         # the same stream again with the features and the model timed apart,
         # inside the live loop: blocking between samples (the default), then
         # polling without blocking (runner.stream.busy_poll_s), side by side
+        # (--repeat: that many rounds, interleaved; the last round's full results
+        # under these keys, every round's p99s in timed_rounds)
         keys = ("lost", "step_us", "parts_us", "latency_ms", "cpus", "loadavg_before", "loadavg_after")
         pipeline = pipeline_model(args.pipeline_model)
-        for busy, suffix in ((0.0, ""), (BUSY_POLL_S, "_busy_poll")):
-            split = stream(model, w, args.rate, args.duration, args.malformed, split=True, busy_poll_s=busy)
-            extra[f"stream_parts_timed{suffix}"] = {"busy_poll_s": busy, **{k: split[k] for k in keys}}
-            print(f"parts inside the loop{suffix}", extra[f"stream_parts_timed{suffix}"], flush=True)
-            if pipeline is not None:
-                folder, model_p, values_p, what = pipeline
-                run = stream(model_p, values_p, args.rate, args.duration, args.malformed, split=True, busy_poll_s=busy)
-                extra[f"pipeline_model_stream{suffix}"] = {
-                    "model": str(folder), "recording": what, **_describe(model_p), "busy_poll_s": busy,
-                    **{k: run[k] for k in (*keys, "predictor", "notes")},
-                }
-                print(f"the pipeline's model inside the loop{suffix}", extra[f"pipeline_model_stream{suffix}"], flush=True)
+        rounds = []
+        for _ in range(args.repeat):
+            for busy, suffix in ((0.0, ""), (BUSY_POLL_S, "_busy_poll")):
+                split = stream(model, w, args.rate, args.duration, args.malformed, split=True, busy_poll_s=busy)
+                extra[f"stream_parts_timed{suffix}"] = {"busy_poll_s": busy, **{k: split[k] for k in keys}}
+                print(f"parts inside the loop{suffix}", extra[f"stream_parts_timed{suffix}"], flush=True)
+                if pipeline is not None:
+                    folder, model_p, values_p, what = pipeline
+                    run = stream(model_p, values_p, args.rate, args.duration, args.malformed, split=True, busy_poll_s=busy)
+                    extra[f"pipeline_model_stream{suffix}"] = {
+                        "model": str(folder), "recording": what, **_describe(model_p), "busy_poll_s": busy,
+                        **{k: run[k] for k in (*keys, "predictor", "notes")},
+                    }
+                    print(f"the pipeline's model inside the loop{suffix}", extra[f"pipeline_model_stream{suffix}"], flush=True)
+            rounds.append({k: _p99s(v) for k, v in extra.items() if k.startswith(("stream_parts_timed", "pipeline_model_stream"))})
+        extra["timed_rounds"] = rounds
     report = {
         "machine": {"cpus": os.cpu_count(), "platform": sys.platform},
         "model": {"kind": "sklearn GradientBoostingClassifier", "n_estimators": 500, "max_depth": 3, "features": x.shape[1], "feature_spec": spec, "train_s": round(train_s, 2)},
