@@ -46,10 +46,11 @@ from contactguard.training.thresholds import choose
 from contactguard.tuning.data import from_frame
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from location_residuals import ACTUATION, add_residuals, design  # noqa: E402 (the cable model)
 from temporal_features import features as stream_features  # noqa: E402 (the same recomputation)
 
-# name -> (temporal lags in ms, actuation signals)
-VARIANTS: dict[str, tuple[tuple[int, ...], tuple[str, ...]]] = {
+# name -> (temporal lags in ms, actuation signals[, cable residuals])
+VARIANTS: dict[str, tuple[tuple[int, ...], tuple[str, ...]] | tuple[tuple[int, ...], tuple[str, ...], bool]] = {
     "shape+d100/250ms (until 2026-12)": ((100, 250), ()),
     "shape+d20/50/100/250ms (default)": ((20, 50, 100, 250), ()),
     "shape+d50/100/250ms": ((50, 100, 250), ()),
@@ -57,8 +58,24 @@ VARIANTS: dict[str, tuple[tuple[int, ...], tuple[str, ...]]] = {
     "shape+d20/50ms": ((20, 50), ()),
     "default+bend,tension_balance": ((20, 50, 100, 250), ("bend", "tension_balance")),
     "default+position,tension": ((20, 50, 100, 250), ("position", "tension")),
+    "shape+d10/20/50/100/250ms": ((10, 20, 50, 100, 250), ()),
+    "shape+d10/50/100/250ms": ((10, 50, 100, 250), ()),
+    "default+cable residuals": ((20, 50, 100, 250), (), True),
 }
 KEYS = ("false_alarms_per_min", "false_alarms_per_min_vision", "n_missed", "n_events", "latency_median_ms", "latency_p95_ms", "latency_p95_ms_ci95")
+
+
+def cable_residuals(table: pd.DataFrame, fbg: pd.DataFrame, base: FeatureSpec, channels: list[str]) -> pd.DataFrame:
+    """The bending the cables alone do not explain (analysis/location_residuals.py): the
+    linear map from the motor state fitted on the offline free-sweep sessions."""
+    spec = base.model_copy(update={"bending": True, "shape": False, "temporal": TemporalSpec(lags_ms=()), "actuation": False})
+    bend = stream_features(table, fbg, spec, channels).reset_index(drop=True)
+    d = pd.concat([table[ACTUATION].reset_index(drop=True), bend], axis=1)
+    free = (table["placement_id"].astype(str).str.startswith("free")).to_numpy()
+    cols = list(bend.columns)
+    coef, *_ = np.linalg.lstsq(design(d[free]), d.loc[free, cols].to_numpy(), rcond=None)
+    add_residuals(d, cols, coef)
+    return d.drop(columns=[*ACTUATION, *cols])
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -90,7 +107,8 @@ def main(argv: list[str] | None = None) -> int:
     unknown = sorted(set(args.variants or ()) - set(VARIANTS))
     if unknown:
         raise SystemExit(f"latency_features: unknown variants {unknown}; choose from: {'; '.join(VARIANTS)}")
-    for name, (lags, signals) in VARIANTS.items():
+    residuals: pd.DataFrame | None = None
+    for name, (lags, signals, *cable) in VARIANTS.items():
         if args.variants and name not in args.variants:
             continue
         spec = base.model_copy(update={"temporal": TemporalSpec(lags_ms=lags, of="shape"), "actuation": False})
@@ -98,6 +116,11 @@ def main(argv: list[str] | None = None) -> int:
         x = stream_features(table, fbg, spec, channels)
         act = actuation_names(FeatureSpec(actuation=True, actuation_signals=signals), names) if signals else []
         frame = pd.concat([x.reset_index(drop=True), table.drop(columns=[c for c in cols if c in table]).reset_index(drop=True)], axis=1)
+        if cable and cable[0]:
+            if residuals is None:
+                residuals = cable_residuals(table, fbg, base, channels)
+            act = list(residuals.columns)
+            frame = pd.concat([frame, residuals], axis=1)
         data = from_frame(frame, meta | {"feature_columns": cols + act}, "offline")
         p = out_of_fold_proba(lib, knobs, data, params)
         th = choose(params.model, params.evaluate.events, data.y, p, data.sessions, data.t_ns, data.groups)

@@ -11,6 +11,7 @@ import pandas as pd
 import pytest
 
 from contactguard.config import load_params
+from contactguard.dataset.actuation import CABLE_INPUTS, bending_names, cable_residual_names
 from contactguard.dataset.align import build_dataset
 from contactguard.dataset.config import AlignConfig, FeatureSpec
 from contactguard.errors import DatasetError
@@ -105,3 +106,41 @@ def test_off_by_default_the_dataset_is_fbg_only(data, params) -> None:  # type: 
 def test_an_empty_signal_list_is_refused_when_on() -> None:
     with pytest.raises(ValueError, match="actuation_signals is empty"):
         FeatureSpec(actuation=True, actuation_signals=())
+
+
+def test_cable_residuals_are_the_bending_the_free_sweeps_map_does_not_explain(data, params) -> None:  # type: ignore[no-untyped-def]
+    s, labels, motors = data
+    sessions = s.sessions.assign(placement_id="free0")  # the calibration's free sweeps
+    cfg = _cfg(params, actuation_signals=["cable_residual"])
+    offline, _, meta, report = build_dataset(sessions, s.fbg, labels, s.ground_truth, cfg, motors=motors, progress=False)
+    channels = meta["channel_names"]
+    names = cable_residual_names(channels)
+    assert len(names) == 13 and meta["feature_columns"][-13:] == names
+    assert not set(CABLE_INPUTS) & set(offline.columns)
+    spec = FeatureSpec.model_validate(meta["features"])  # the fitted map travels with the spec
+    coef = np.asarray(spec.cable_model)
+    assert coef.shape == (4, 6) and report["actuation"]["cable_model"]["sessions"] == ["off0"]
+    # the same rows' bending vectors, computed on their own, and their latest motor state
+    bend_cfg = _cfg(params, actuation=False, shape=False, bending=True, temporal={"lags_ms": []}, reference_wavelength_nm=spec.reference_wavelength_nm)
+    plain, *_ = build_dataset(sessions, s.fbg, labels, s.ground_truth, bend_cfg, progress=False)
+    rows = offline[["t_ns"]].merge(plain, on="t_ns", how="left", validate="one_to_one")
+    bend = rows[bending_names(channels)].to_numpy()
+    m = motors.iloc[np.searchsorted(motors["t_ns"].to_numpy(), offline["t_ns"].to_numpy(), side="right") - 1]
+    tl, tr = m["tension_left_n"].to_numpy(), m["tension_right_n"].to_numpy()
+    design = np.column_stack([np.ones(len(m)), tl - tr, tl + tr, m["position_left_m"].to_numpy() - m["position_right_m"].to_numpy()])
+    ok = np.isfinite(bend).all(axis=1)
+    expected_coef, *_ = np.linalg.lstsq(design[ok], bend[ok], rcond=None)
+    np.testing.assert_allclose(coef, expected_coef, rtol=1e-6, atol=1e-6 * np.abs(expected_coef).max())
+    residual = bend - design @ coef
+    np.testing.assert_allclose(offline[names[:6]].to_numpy()[ok], residual[ok], atol=1e-6)
+    norm = np.sqrt((residual[ok] ** 2).sum(axis=1)) + 1.0
+    np.testing.assert_allclose(offline["cable_res_norm_ppm"].to_numpy()[ok], norm, atol=1e-6)
+    np.testing.assert_allclose(offline[names[6:12]].to_numpy()[ok], residual[ok] / norm[:, None], atol=1e-9)
+
+
+def test_cable_residuals_without_a_free_sweep_session_are_refused_in_one_line(data, params) -> None:  # type: ignore[no-untyped-def]
+    s, labels, motors = data
+    with pytest.raises(DatasetError) as err:
+        build_dataset(s.sessions, s.fbg, labels, s.ground_truth, _cfg(params, actuation_signals=["cable_residual"]), motors=motors, progress=False)
+    msg = str(err.value)
+    assert "\n" not in msg and "cable_residual" in msg and "free sweeps" in msg

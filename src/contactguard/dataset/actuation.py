@@ -8,6 +8,17 @@ without a motor state that close is dropped and counted; a session with no
 motor state at all is refused. The columns are named by
 :func:`actuation_names`, in ``actuation_signals`` order.
 
+``cable_residual`` is the one input that mixes both sensors: per node, the
+measured bending vector less what the cables alone bend it by. In free motion
+the bending of every node is, to within about 1 %, a linear function of the
+two cables' tensions and strokes; align fits that map by least squares on the
+offline free-sweep sessions (placement ``free<i>``: obstacle removed, as a lab
+records in a minute), stores it in the feature spec (``cable_model``) and
+takes the residual of every sample: the bending a contact adds, free of the
+trade-off between contact location and cable moment that curvature alone
+cannot resolve (docs/labels.md). The residuals come with their profile (each
+divided by their norm + 1 ppm) and the norm, like the shape features.
+
 Motor and FBG clocks: the recordings stamp both with the host's device time
 (docs/architecture.md), so no offset is estimated here.
 """
@@ -28,8 +39,36 @@ def motor_names_of(motors: pd.DataFrame) -> list[str]:
     return [c[len("position_") : -len("_m")] for c in motors.columns if c.startswith("position_") and c.endswith("_m")]
 
 
-def actuation_names(spec: FeatureSpec, motor_names: Sequence[str]) -> list[str]:
-    """The actuation feature columns of ``spec`` (empty when it is off)."""
+# what "cable_residual" merges onto each sample before align has fitted its map
+CABLE_INPUTS = ("cable_tension_diff_n", "cable_tension_sum_n", "cable_stroke_diff_m")
+
+
+def bending_names(channel_names: Sequence[str]) -> list[str]:
+    """The bending components the cable map predicts, ``n<k>_bend_{x,y}_ppm`` per node."""
+    from contactguard.dataset.features import sample_feature_names
+
+    return sample_feature_names(FeatureSpec(raw=False, bending=True), channel_names)
+
+
+def cable_residual_names(channel_names: Sequence[str]) -> list[str]:
+    """The ``cable_residual`` columns: per node the residual bending vector (ppm), its profile, and the norm."""
+    bend = bending_names(channel_names)
+    residuals = [c.replace("_bend_", "_cable_res_") for c in bend]
+    return [*residuals, *(c.removesuffix("_ppm") for c in residuals), "cable_res_norm_ppm"]
+
+
+def actuation_names(spec: FeatureSpec, motor_names: Sequence[str], channel_names: Sequence[str] = ()) -> list[str]:
+    """The actuation feature columns of ``spec`` (empty when it is off);
+    ``channel_names`` names the ``cable_residual`` columns."""
+    return _names(spec, motor_names, lambda: cable_residual_names(channel_names))
+
+
+def _merged_names(spec: FeatureSpec, motor_names: Sequence[str]) -> list[str]:
+    """The columns :func:`merge_actuation` returns: ``cable_residual`` as its inputs."""
+    return _names(spec, motor_names, lambda: list(CABLE_INPUTS))
+
+
+def _names(spec: FeatureSpec, motor_names: Sequence[str], cable) -> list[str]:  # noqa: ANN001 (a callable)
     if not spec.actuation:
         return []
     names: list[str] = []
@@ -40,6 +79,8 @@ def actuation_names(spec: FeatureSpec, motor_names: Sequence[str]) -> list[str]:
             names += [f"tension_{m}_n" for m in motor_names]
         elif signal == "bend":
             names.append("bend_cmd_rad")
+        elif signal == "cable_residual":
+            names += cable()
         else:
             names += ["tension_diff_n", "tension_sum_n"]
     return names
@@ -47,7 +88,7 @@ def actuation_names(spec: FeatureSpec, motor_names: Sequence[str]) -> list[str]:
 
 def actuation_values(motors: pd.DataFrame, spec: FeatureSpec, motor_names: Sequence[str], source: str) -> pd.DataFrame:
     """``t_ns`` and the actuation columns of ``spec``, one row per motor state."""
-    derived = {"bend", "tension_balance"} & set(spec.actuation_signals)
+    derived = {"bend", "tension_balance", "cable_residual"} & set(spec.actuation_signals)
     if derived and len(motor_names) < 2:
         raise DatasetError(
             f"{source}: align.features.actuation_signals {sorted(derived)} need an antagonistic pair of motors, "
@@ -63,11 +104,35 @@ def actuation_values(motors: pd.DataFrame, spec: FeatureSpec, motor_names: Seque
             u1, u2 = (motors[f"position_{m}_m"].to_numpy(np.float64) for m in motor_names[:2])
             # each cable's stroke is r * bend about its pretension stroke (rig.mechanics.Rod.strokes_m)
             out["bend_cmd_rad"] = (u1 - u2) / (2e-3 * spec.actuation_lever_arm_mm)
+        elif signal == "cable_residual":
+            t1, t2 = (motors[f"tension_{m}_n"].to_numpy(np.float64) for m in motor_names[:2])
+            u1, u2 = (motors[f"position_{m}_m"].to_numpy(np.float64) for m in motor_names[:2])
+            out[CABLE_INPUTS[0]], out[CABLE_INPUTS[1]], out[CABLE_INPUTS[2]] = t1 - t2, t1 + t2, u1 - u2
         else:
             t1, t2 = (motors[f"tension_{m}_n"].to_numpy(np.float64) for m in motor_names[:2])
             out["tension_diff_n"] = t1 - t2
             out["tension_sum_n"] = t1 + t2
     return out
+
+
+def cable_design(inputs: np.ndarray) -> np.ndarray:
+    """``[1, T_1 - T_2, T_1 + T_2, u_1 - u_2]`` per row, from the :data:`CABLE_INPUTS` columns (n, 3)."""
+    inputs = np.asarray(inputs, dtype=np.float64)
+    return np.column_stack([np.ones(len(inputs)), inputs])
+
+
+def fit_cable_model(bending_ppm: np.ndarray, inputs: np.ndarray) -> np.ndarray:
+    """The least-squares map (4, B) from :func:`cable_design` to the bending components (n, B)."""
+    coef, *_ = np.linalg.lstsq(cable_design(inputs), np.asarray(bending_ppm, dtype=np.float64), rcond=None)
+    return coef
+
+
+def cable_residuals(bending_ppm: np.ndarray, inputs: np.ndarray, cable_model: np.ndarray) -> np.ndarray:
+    """The :func:`cable_residual_names` columns (n, 2B + 1): the residual
+    bending, the residual profile (each over the norm + 1 ppm) and that norm."""
+    residual = np.asarray(bending_ppm, dtype=np.float64) - cable_design(inputs) @ np.asarray(cable_model, dtype=np.float64)
+    norm = np.sqrt((residual**2).sum(axis=1, keepdims=True)) + 1.0  # ppm; +1 keeps a free sample finite
+    return np.concatenate([residual, residual / norm, norm], axis=1)
 
 
 def merge_actuation(
@@ -90,7 +155,7 @@ def merge_actuation(
         left, values.rename(columns={"t_ns": "t_motor_ns"}), left_on="t_ns", right_on="t_motor_ns",
         direction="backward", tolerance=int(round(spec.actuation_tolerance_s * 1e9)),
     ).sort_values("_row", kind="stable")
-    names = actuation_names(spec, motor_names)
+    names = _merged_names(spec, motor_names)
     # a motor state whose chosen signals are all present; a lost reading counts as none
     has = merged["t_motor_ns"].notna().to_numpy() & merged[names].notna().all(axis=1).to_numpy()
     return merged.loc[has, names].reset_index(drop=True), has

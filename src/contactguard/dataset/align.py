@@ -13,7 +13,9 @@ location rides along the collision label as ``label_s_mm`` (NaN without a
 contact); ``gt_force_n`` is the force label where the recording has a force
 topic (``source.topics.force``), NaN without one. With
 ``align.features.actuation`` on, the motor state joins each sample
-(``dataset.actuation``), after the FBG features.
+(``dataset.actuation``), after the FBG features; ``cable_residual`` among
+its signals, the map from the motor state to the free bending is fitted here
+on the offline free-sweep sessions and stored with the spec, like the reference.
 """
 
 from __future__ import annotations
@@ -25,8 +27,18 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from contactguard.dataset.actuation import actuation_names, merge_actuation, motor_names_of
-from contactguard.dataset.config import AlignConfig, FeatureSpec
+from contactguard.dataset.actuation import (
+    CABLE_INPUTS,
+    actuation_names,
+    bending_names,
+    cable_design,
+    cable_residual_names,
+    cable_residuals,
+    fit_cable_model,
+    merge_actuation,
+    motor_names_of,
+)
+from contactguard.dataset.config import AlignConfig, FeatureSpec, TemporalSpec
 from contactguard.dataset.features import compute_stream, feature_names, make_transform
 from contactguard.dataset.offset import ClockEstimate, estimate_clock, fbg_bending_signal, image_signal
 from contactguard.errors import DatasetError
@@ -335,8 +347,11 @@ def build_dataset(
         results[sid] = (result, s_fbg["t_ns"].to_numpy(np.int64), str(session["role"]))
         per_session[sid] = result.report
     spec, reference = _fitted_spec(cfg, results, channel_names)
-    names = feature_names(spec, channel_names) + actuation_names(spec, motor_names)
-    tables = [add_features(r, spec, channel_names).table for r, _, _ in results.values()]
+    cable: dict[str, Any] = {}
+    if spec.cable_residual:
+        spec, cable = _fit_cable_model(spec, results, channel_names)
+    names = feature_names(spec, channel_names) + actuation_names(spec, motor_names, channel_names)
+    tables = [add_cable_residuals(add_features(r, spec, channel_names), spec, channel_names).table for r, _, _ in results.values()]
     columns = [*ID_COLUMNS, *names, "label", "gt_contact", *TARGET_COLUMNS]
     data = pd.concat(tables, ignore_index=True) if tables else pd.DataFrame(columns=columns)
     data = data[columns]
@@ -347,7 +362,8 @@ def build_dataset(
     meta = {
         "feature_columns": names,
         "channel_names": channel_names,
-        "features": spec.model_dump(mode="json"),
+        # cable_model only where fitted: a dataset without it reads as before
+        "features": spec.model_dump(mode="json", exclude={"cable_model"} if spec.cable_model is None else None),
         "label": "label",
         "group": "placement_id",
         # regression targets (NaN where not labelled): the vision contact location,
@@ -363,6 +379,7 @@ def build_dataset(
             "motor_names": motor_names,
             "tolerance_s": spec.actuation_tolerance_s,
             "dropped_samples": sum(r.get("actuation_dropped_samples", 0) for r in per_session.values()),
+            **({"cable_model": cable} if cable else {}),
         }
     return offline, unseen, meta, summary
 
@@ -382,13 +399,66 @@ def _fitted_spec(
 ) -> tuple[FeatureSpec, dict[str, Any]]:
     """The feature spec with its reference wavelength, and the report's block on it."""
     spec = cfg.features
-    if not spec.uses_log:
+    if not (spec.uses_log or spec.cable_residual):
         return spec, {"source": "none"}
     if spec.reference_wavelength_nm is not None:
         return spec, {"source": "config", "wavelength_nm": dict(zip(channel_names, spec.reference_wavelength_nm))}
     offline = {sid: (r, t) for sid, (r, t, role) in results.items() if role == "offline"}
     ref, info = fit_reference(offline, channel_names, cfg.reference_window_s)
     return spec.model_copy(update={"reference_wavelength_nm": ref}), info
+
+
+def _bending(result: SessionAlignment, spec: FeatureSpec, channel_names: list[str]) -> np.ndarray:
+    """The labelled samples' bending vectors (n, 2 x nodes), ppm, against the spec's reference."""
+    bend = spec.model_copy(update={"raw": False, "differential": False, "bending": True, "shape": False, "temporal": TemporalSpec(), "actuation": False})
+    w = result.wavelength_nm if result.wavelength_nm is not None else np.empty((0, len(channel_names)))
+    return make_transform(bend, channel_names)(w) if len(w) else np.empty((0, len(bending_names(channel_names))))
+
+
+def _fit_cable_model(
+    spec: FeatureSpec, results: dict[str, tuple[SessionAlignment, np.ndarray, str]], channel_names: list[str]
+) -> tuple[FeatureSpec, dict[str, Any]]:
+    """The spec with ``cable_model`` fitted on the offline free-sweep sessions, and the report's block on it."""
+    bend, inputs, sessions = [], [], []
+    for sid, (r, _, role) in results.items():
+        if role == "offline" and len(r.table) and str(r.table["placement_id"].iloc[0]).startswith("free"):
+            bend.append(_bending(r, spec, channel_names))
+            inputs.append(r.table[list(CABLE_INPUTS)].to_numpy(np.float64))
+            sessions.append(sid)
+    if not sessions:
+        raise DatasetError(
+            "align: align.features.actuation_signals has cable_residual, whose map is fitted on offline free-sweep sessions "
+            "(placement_id free<i>), and there is none; record a minute of free sweeps with the obstacle removed "
+            "(sim.offline_free_sessions) or drop cable_residual"
+        )
+    b, x = np.concatenate(bend), np.concatenate(inputs)
+    ok = np.isfinite(b).all(axis=1) & np.isfinite(x).all(axis=1)
+    coef = fit_cable_model(b[ok], x[ok])
+    fit = b[ok] - cable_design(x[ok]) @ coef
+    names = bending_names(channel_names)
+    info = {
+        "sessions": sessions,
+        "samples": int(ok.sum()),
+        "inputs": ["1", "T_1 - T_2 (N)", "T_1 + T_2 (N)", "u_1 - u_2 (m)"],
+        "bending_rms_ppm": dict(zip(names, np.sqrt((b[ok] ** 2).mean(axis=0)).round(1).tolist(), strict=True)),
+        "residual_rms_ppm": dict(zip(names, np.sqrt((fit**2).mean(axis=0)).round(1).tolist(), strict=True)),
+    }
+    return spec.model_copy(update={"cable_model": tuple(tuple(float(v) for v in row) for row in coef)}), info
+
+
+def add_cable_residuals(result: SessionAlignment, spec: FeatureSpec, channel_names: list[str]) -> SessionAlignment:
+    """With ``cable_residual`` on, the merged cable inputs replaced by the residual columns (in place)."""
+    if not spec.cable_residual:
+        return result
+    if spec.cable_model is None:
+        raise DatasetError("align: cable_residual needs the spec's cable_model, which align fits on the offline free sweeps; it is never given by hand")
+    table = result.table
+    values = cable_residuals(_bending(result, spec, channel_names), table[list(CABLE_INPUTS)].to_numpy(np.float64), np.asarray(spec.cable_model))
+    at = table.columns.get_loc(CABLE_INPUTS[0])
+    block = pd.DataFrame(values, columns=cable_residual_names(channel_names), index=table.index)
+    table = table.drop(columns=list(CABLE_INPUTS))
+    table = pd.concat([table.iloc[:, :at], block, table.iloc[:, at:]], axis=1)
+    return SessionAlignment(table, result.report, result.wavelength_nm, result.session_t_ns, result.session_wavelength_nm, result.rows)
 
 
 def _summary(per_session: dict[str, Any]) -> dict[str, Any]:

@@ -94,11 +94,19 @@ class FeatureSpec(Section):
     # which signals: "position" (position_<m>_m per motor), "tension" (tension_<m>_n
     # per motor), "bend" (the commanded bend (u_1 - u_2) / (2 r), rad, of the first
     # two motors, the first pulling toward +angle; r = actuation_lever_arm_mm),
-    # "tension_balance" (tension_diff_n = T_1 - T_2 and tension_sum_n = T_1 + T_2)
-    actuation_signals: tuple[Literal["position", "tension", "bend", "tension_balance"], ...] = ("position", "tension")
+    # "tension_balance" (tension_diff_n = T_1 - T_2 and tension_sum_n = T_1 + T_2),
+    # "cable_residual" (dataset.actuation.cable_residuals: per node, the bending the
+    # cables alone do not explain, by a linear map from [1, T_1 - T_2, T_1 + T_2,
+    # u_1 - u_2] that align fits on the offline free-sweep sessions; then the
+    # residuals' profile and norm, as the shape features)
+    actuation_signals: tuple[Literal["position", "tension", "bend", "tension_balance", "cable_residual"], ...] = ("position", "tension")
     actuation_tolerance_s: float = Field(default=0.005, gt=0)
     # the cables' lever arm about the CM's axis, for "bend" (the rig's sim.cables.lever_arm_mm)
     actuation_lever_arm_mm: float = Field(default=2.5, gt=0)
+    # "cable_residual"'s map, fitted by align (never given by hand): one row per
+    # input [1, T_1 - T_2 (N), T_1 + T_2 (N), u_1 - u_2 (m)], one column per
+    # bending component n<k>_bend_{x,y}_ppm
+    cable_model: tuple[tuple[float, ...], ...] | None = None
 
     @model_validator(mode="after")
     def _actuation_signals(self) -> FeatureSpec:
@@ -117,6 +125,11 @@ class FeatureSpec(Section):
         if t.enabled and not getattr(self, t.of):
             raise ValueError(f"temporal.of is {t.of!r} but {t.of} is false; set {t.of}: true or choose the other base")
         return self
+
+    @property
+    def cable_residual(self) -> bool:
+        """Whether the actuation inputs include the cable residuals (fitted by align)."""
+        return self.actuation and "cable_residual" in self.actuation_signals
 
     @property
     def uses_log(self) -> bool:
