@@ -83,6 +83,26 @@ def test_pool_over_sessions_gives_median_and_p95_of_all_latencies() -> None:
     assert out["n_false_alarms"] == 0.0
 
 
+def test_the_force_at_each_alarm_is_what_the_operator_had_pushed_when_it_sounded() -> None:
+    t = stream(30.0)
+    starts = [2.0 * i + 1 for i in range(10)]
+    label = on(t, *[(a, a + 1) for a in starts])
+    # each contact's force ramps at 1 N/s from its start; detected 10 ... 100 ms late; one never
+    force = np.zeros(len(t))
+    for a in starts:
+        inside = (t >= a * 1e9 - 1) & (t < (a + 1) * 1e9 - 1)
+        force[inside] = (t[inside] - a * 1e9) / 1e9
+    delays = [0.01 * (i + 1) for i in range(9)]
+    decision = on(t, *[(a + d, a + 1) for a, d in zip(starts, delays, strict=False)])
+    s = stream_events(label, decision, t, CFG, force)
+    assert s.detection_force_n == pytest.approx(delays)
+    out = pool([s])
+    assert out["detection_force_median_n"] == pytest.approx(0.05)
+    assert out["detection_force_p90_n"] == pytest.approx(np.percentile(delays, 90))
+    # no force recorded: no figure rather than a made-up one
+    assert "detection_force_median_n" not in pool([stream_events(label, decision, t, CFG)])
+
+
 def test_no_contact_means_no_latency_or_missed_share_rather_than_a_made_up_number() -> None:
     t = stream()
     out = pool([stream_events(np.zeros(len(t), np.int8), np.zeros(len(t), np.int8), t, CFG)])

@@ -228,3 +228,18 @@ def test_each_library_run_holds_its_figures_and_a_few_metrics_under_one_pipeline
     shared = {a.path for a in client.list_artifacts(parent.info.run_id, "figures")}
     assert shared == {"figures/roc.png", "figures/confusion.png", "figures/per_kind.png"}
     assert len(parent.data.metrics) <= 10
+
+
+def test_summary_says_how_hard_the_cm_pressed_when_the_winners_alarm_sounded() -> None:
+    from contactguard.cli.summary import summary_notes
+
+    force = {"detection_force_median_n": 0.052, "detection_force_median_n_ci95": [0.04, 0.06], "detection_force_p90_n": 0.31}
+    metrics = {
+        "lightgbm": {"cv_score": 0.9, "winner": 1, "overall": force},
+        "xgboost": {"cv_score": 0.8, "winner": 0, "overall": {**force, "detection_force_median_n": 9.0}},
+    }
+    notes = summary_notes(metrics).splitlines()
+    assert "force at the alarm (lightgbm): median 0.052 [0.040,0.060] N, p90 0.310 N: how hard the CM pressed when it sounded" in notes
+    assert not any("xgboost" in n for n in notes)
+    # no force topic recorded: no line rather than a made-up figure
+    assert not any("force at the alarm" in n for n in summary_notes({"lightgbm": {"cv_score": 0.9, "winner": 1, "overall": {}}}).splitlines())

@@ -156,6 +156,13 @@ def summary_notes(metrics: dict[str, Any]) -> str:
         "95 % intervals: missed Wilson, FA/min exact Poisson, latency bootstrap over "
         "events, bal.acc bootstrap over sessions",
     ]
+    for lib, m in libs.items():
+        o = m["overall"]
+        if m.get("winner") and o.get("detection_force_median_n") is not None:
+            notes.append(
+                f"force at the alarm ({lib}): median {_with_ci(o, 'detection_force_median_n', '.3f', '.3f').replace(chr(10), ' ')} N, "
+                f"p90 {_fmt(o.get('detection_force_p90_n'), '.3f')} N: how hard the CM pressed when it sounded"
+            )
     n_sessions = first.get("n_sessions")
     if isinstance(n_sessions, (int, float)) and n_sessions < 10:
         notes.append(f"only {n_sessions:.0f} unseen sessions: the balanced-accuracy interval is rough")

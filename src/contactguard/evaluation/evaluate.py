@@ -36,6 +36,7 @@ class SessionTrace:
     decision: np.ndarray  # int8, the hysteresis state
     label: np.ndarray  # int8, vision
     ground_truth: np.ndarray | None  # int8, or None where the session has none
+    force_n: np.ndarray | None = None  # the recording's contact force (gt_force_n), where it has one
 
     @property
     def has_ground_truth(self) -> bool:
@@ -84,16 +85,26 @@ def traces_for(
                 decision=apply_hysteresis(p, t, thresholds),
                 label=rows["label"].to_numpy(dtype=np.int8),
                 ground_truth=gt if (gt >= 0).any() else None,
+                force_n=recorded_force(rows),
             )
         )
     return out
+
+
+def recorded_force(rows: pd.DataFrame) -> np.ndarray | None:
+    """The rows' contact force (``gt_force_n``), N, or None where the recording has no force topic."""
+    if "gt_force_n" not in rows:
+        return None
+    f = rows["gt_force_n"].to_numpy(dtype=np.float64)
+    return f if np.isfinite(f).any() else None
 
 
 def _block(
     traces: list[SessionTrace], reference: Callable[[SessionTrace], np.ndarray | None], cfg: EvaluateConfig
 ) -> dict[str, Any] | None:
     """Sample and event metrics of ``traces`` against one reference (vision or
-    truth), each headline figure with its 95 % interval (:mod:`.intervals`)."""
+    truth), each headline figure with its 95 % interval (:mod:`.intervals`);
+    against the truth, the force at detection where a session recorded one."""
     ys, ps, ds, streams, counts = [], [], [], [], []
     for tr in traces:
         y = reference(tr)
@@ -106,7 +117,8 @@ def _block(
         ys.append(y)
         ps.append(p)
         ds.append(d)
-        streams.append(stream_events(y, d, t, cfg.events))
+        force = tr.force_n[keep] if tr.force_n is not None and reference is _truth else None
+        streams.append(stream_events(y, d, t, cfg.events, force))
         finite = np.isfinite(p)  # as sample_metrics: NaN probabilities are left out
         counts.append(confusion_counts(y[finite], p[finite] >= cfg.sample_threshold))
     if not ys:
@@ -204,13 +216,15 @@ def out_of_fold_metrics(
     cfg: EvaluateConfig,
     ground_truth: np.ndarray | None = None,
     placements: np.ndarray | None = None,
+    force_n: np.ndarray | None = None,
 ) -> dict[str, Any] | None:
     """The ``overall`` block of :func:`evaluate_traces` for out-of-fold
     probabilities of the offline sessions (each row predicted by a model that
     did not see its placement), with ``by_kind`` (:func:`session_kind` of each
     session's ``placements``) nested in it: the figures the gates read,
     measured without the unseen sessions. Event figures are against
-    ``ground_truth`` (-1: none) where every session has it."""
+    ``ground_truth`` (-1: none) where every session has it; ``force_n`` (the
+    recorded force per row) adds the force at detection."""
     sessions = np.asarray(sessions)
     traces = []
     for sid in np.unique(sessions):
@@ -218,6 +232,7 @@ def out_of_fold_metrics(
         idx = idx[np.argsort(t_ns[idx], kind="stable")]
         t, p = np.asarray(t_ns[idx], dtype=np.int64), np.asarray(probability[idx], dtype=np.float64)
         gt = None if ground_truth is None else np.asarray(ground_truth[idx], dtype=np.int8)
+        f = None if force_n is None else np.asarray(force_n[idx], dtype=np.float64)
         traces.append(
             SessionTrace(
                 session_id=str(sid),
@@ -227,6 +242,7 @@ def out_of_fold_metrics(
                 decision=apply_hysteresis(p, t, thresholds),
                 label=np.asarray(label[idx], dtype=np.int8),
                 ground_truth=gt if gt is not None and (gt >= 0).any() else None,
+                force_n=f if f is not None and np.isfinite(f).any() else None,
             )
         )
     vision = _overall_and_by_kind(traces, _vision, cfg)

@@ -112,7 +112,8 @@ def event_intervals(streams: Iterable[StreamEvents], cfg: IntervalsConfig) -> di
     """The intervals of :func:`contactguard.evaluation.metrics.pool`'s figures
     (same streams): ``missed_share_ci95``, ``detected_share_ci95`` (Wilson),
     ``false_alarms_per_min_ci95`` (Garwood), ``latency_median_ms_ci95`` and
-    ``latency_p95_ms_ci95`` (bootstrap over events). A figure pool leaves out
+    ``latency_p95_ms_ci95``, and where a force was recorded the force at
+    detection's (bootstrap over events). A figure pool leaves out
     gets no interval either."""
     streams = list(streams)
     n_events = sum(s.n_events for s in streams)
@@ -128,6 +129,11 @@ def event_intervals(streams: Iterable[StreamEvents], cfg: IntervalsConfig) -> di
         out["false_alarms_per_min" + SUFFIX] = poisson_rate(n_false, free_min)
     for key, q in (("latency_median_ms", 50.0), ("latency_p95_ms", 95.0)):
         ci = bootstrap_percentile(latencies, q, cfg)
+        if ci is not None:
+            out[key + SUFFIX] = ci
+    forces = [x for s in streams for x in s.detection_force_n]
+    for key, q in (("detection_force_median_n", 50.0), ("detection_force_p90_n", 90.0)):
+        ci = bootstrap_percentile(forces, q, cfg)
         if ci is not None:
             out[key + SUFFIX] = ci
     return out

@@ -76,21 +76,28 @@ class StreamEvents:
     n_alarms: int
     n_false_alarms: int
     free_motion_s: float  # time with no contact label, the denominator of false alarms per minute
+    # with a force reading: the contact force at each detected contact's first alarm sample, N
+    detection_force_n: tuple[float, ...] = ()
 
 
-def stream_events(labels: np.ndarray, decision: np.ndarray, t_ns: np.ndarray, cfg: EventsConfig) -> StreamEvents:
+def stream_events(
+    labels: np.ndarray, decision: np.ndarray, t_ns: np.ndarray, cfg: EventsConfig, force_n: np.ndarray | None = None
+) -> StreamEvents:
     """Match the decision's alarms with the label's contacts in one stream.
 
     A contact [start, end] is detected when the decision is on at some sample
     within [start - tol, end + tol]; its latency is that first sample's time
     minus ``start``. An alarm (a run of decision on) that overlaps no
-    contact's widened interval is a false alarm.
+    contact's widened interval is a false alarm. With ``force_n`` (the
+    recording's force at each sample), the force at that first alarm sample
+    too: the push the operator had made when the alarm sounded.
     """
     t = np.asarray(t_ns, dtype=np.int64)
     d = np.asarray(decision).astype(bool)
     events = contact_events(labels, t, cfg)
     tol = int(cfg.match_tolerance_s * 1e9)
     latencies: list[float] = []
+    forces: list[float] = []
     missed = 0
     for ev in events:
         lo = np.searchsorted(t, ev.start_ns - tol, side="left")
@@ -100,6 +107,8 @@ def stream_events(labels: np.ndarray, decision: np.ndarray, t_ns: np.ndarray, cf
             missed += 1
         else:
             latencies.append((int(t[lo + on[0]]) - ev.start_ns) / 1e6)
+            if force_n is not None and np.isfinite(force_n[lo + on[0]]):
+                forces.append(float(force_n[lo + on[0]]))
     alarms = runs(d, t)
     false_alarms = sum(
         1
@@ -107,7 +116,7 @@ def stream_events(labels: np.ndarray, decision: np.ndarray, t_ns: np.ndarray, cf
         if not any(a.start_ns <= ev.end_ns + tol and a.end_ns >= ev.start_ns - tol for ev in events)
     )
     free_s = float(np.count_nonzero(np.asarray(labels) == 0)) * sample_period_ns(t) / 1e9
-    return StreamEvents(latencies, len(events), missed, len(alarms), false_alarms, free_s)
+    return StreamEvents(latencies, len(events), missed, len(alarms), false_alarms, free_s, tuple(forces))
 
 
 def pool(streams: list[StreamEvents]) -> dict[str, float]:
@@ -131,6 +140,10 @@ def pool(streams: list[StreamEvents]) -> dict[str, float]:
     if lat:
         out["latency_median_ms"] = float(np.median(lat))
         out["latency_p95_ms"] = float(np.percentile(lat, 95))
+    forces = [x for s in streams for x in s.detection_force_n]
+    if forces:
+        out["detection_force_median_n"] = float(np.median(forces))
+        out["detection_force_p90_n"] = float(np.percentile(forces, 90))
     if free_s > 0:
         out["false_alarms_per_min"] = n_false / (free_s / 60.0)
     return out
@@ -147,6 +160,8 @@ EVENT_FIGURES = (
     "latency_median_ms",
     "latency_p95_ms",
     "false_alarms_per_min",
+    "detection_force_median_n",
+    "detection_force_p90_n",
 )
 VISION_SUFFIX = "_vision"
 

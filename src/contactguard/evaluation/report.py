@@ -233,6 +233,7 @@ FIGURE_COLUMNS = [
     ("latency_p95_ms", "latency p95 (ms)", ".0f"),
     ("missed_share", "missed", ".1%"),
     ("false_alarms_per_min", "false alarms/min", ".2f"),
+    ("detection_force_median_n", "force at alarm med. (N)", ".3f"),
     ("n_events", "contacts", ".0f"),
 ]
 

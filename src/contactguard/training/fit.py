@@ -70,7 +70,8 @@ def fit_model(params: StageParams, library: str, data: OfflineData, report: dict
     )
     oof_metrics = (
         out_of_fold_metrics(
-            oof.sessions, oof.t_ns, oof.y, p_oof, thresholds, params.evaluate, oof.gt_contact, oof.groups
+            oof.sessions, oof.t_ns, oof.y, p_oof, thresholds, params.evaluate, oof.gt_contact, oof.groups,
+            (oof.targets or {}).get("gt_force_n"),
         )
         if whole
         else None
