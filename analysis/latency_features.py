@@ -14,8 +14,10 @@ against the simulator's ground truth, per kind of session).
 
 The features of each variant are computed over every FBG sample of a session
 by the pipeline's ``compute_stream`` (as ``align``), the actuation inputs by
-``dataset.actuation.merge_actuation``; every variant is scored on the same
-rows (those with a motor state).
+``dataset.actuation.merge_actuation``, the cable residuals as
+``align.features.actuation_signals: [cable_residual]`` computes them (the map
+fitted on the offline free sweeps, ``analysis/location_residuals.py``);
+every variant is scored on the same rows (those with a motor state).
 
 Usage:
     nice -n 10 python analysis/latency_features.py [--library sklearn_hist] [--variants NAME ...] [--out JSON]
@@ -35,7 +37,7 @@ import pandas as pd
 
 from contactguard import paths
 from contactguard.config import load_params
-from contactguard.dataset.actuation import actuation_names, merge_actuation, motor_names_of
+from contactguard.dataset.actuation import actuation_names, fit_cable_model, merge_actuation, motor_names_of
 from contactguard.dataset.config import FeatureSpec, TemporalSpec
 from contactguard.dataset.features import feature_names
 from contactguard.evaluation.evaluate import out_of_fold_metrics
@@ -46,7 +48,7 @@ from contactguard.training.thresholds import choose
 from contactguard.tuning.data import from_frame
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from location_residuals import ACTUATION, add_residuals, design  # noqa: E402 (the cable model)
+from location_residuals import ACTUATION, add_residuals, cable_inputs  # noqa: E402 (the cable model)
 from temporal_features import features as stream_features  # noqa: E402 (the same recomputation)
 
 # name -> (temporal lags in ms, actuation signals[, cable residuals])
@@ -73,8 +75,7 @@ def cable_residuals(table: pd.DataFrame, fbg: pd.DataFrame, base: FeatureSpec, c
     d = pd.concat([table[ACTUATION].reset_index(drop=True), bend], axis=1)
     free = (table["placement_id"].astype(str).str.startswith("free")).to_numpy()
     cols = list(bend.columns)
-    coef, *_ = np.linalg.lstsq(design(d[free]), d.loc[free, cols].to_numpy(), rcond=None)
-    add_residuals(d, cols, coef)
+    add_residuals(d, cols, fit_cable_model(d.loc[free, cols].to_numpy(), cable_inputs(d[free])))
     return d.drop(columns=[*ACTUATION, *cols])
 
 

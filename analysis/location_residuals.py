@@ -53,7 +53,7 @@ import pandas as pd
 
 from contactguard import paths
 from contactguard.config import load_params
-from contactguard.dataset.actuation import merge_actuation, motor_names_of
+from contactguard.dataset.actuation import cable_design, cable_residuals, fit_cable_model, merge_actuation, motor_names_of
 from contactguard.dataset.config import FeatureSpec
 from contactguard.errors import DatasetError
 from contactguard.io import write_json_atomically
@@ -68,11 +68,10 @@ from temporal_features import features as stream_features  # noqa: E402 (the pip
 ACTUATION = ["tension_left_n", "tension_right_n", "position_left_m", "position_right_m"]
 
 
-def design(d: pd.DataFrame) -> np.ndarray:
-    """What the cables alone bend by: [1, tension difference, tension sum, stroke difference]."""
+def cable_inputs(d: pd.DataFrame) -> np.ndarray:
+    """What the cables alone bend by (``dataset.actuation.CABLE_INPUTS``): tension difference, tension sum, stroke difference."""
     return np.column_stack([
-        np.ones(len(d)), d["tension_left_n"] - d["tension_right_n"], d["tension_left_n"] + d["tension_right_n"],
-        d["position_left_m"] - d["position_right_m"],
+        d["tension_left_n"] - d["tension_right_n"], d["tension_left_n"] + d["tension_right_n"], d["position_left_m"] - d["position_right_m"],
     ])
 
 
@@ -94,13 +93,11 @@ def with_bending_and_motors(table: pd.DataFrame, fbg: pd.DataFrame, motors: pd.D
 
 
 def add_residuals(d: pd.DataFrame, bend_cols: list[str], coef: np.ndarray) -> list[str]:
-    res = d[bend_cols].to_numpy() - design(d) @ coef
-    norm = np.sqrt((res**2).sum(axis=1, keepdims=True)) + 1.0  # ppm; +1 keeps free samples finite
+    """The residual columns, as align's ``cable_residual`` (``dataset.actuation.cable_residuals``)."""
     cols = [f"{c}_res" for c in bend_cols]
-    d[cols] = res
-    d[[f"{c}_prof" for c in cols]] = res / norm
-    d["res_norm_ppm"] = norm[:, 0]
-    return [*cols, *(f"{c}_prof" for c in cols), "res_norm_ppm"]
+    names = [*cols, *(f"{c}_prof" for c in cols), "res_norm_ppm"]
+    d[names] = cable_residuals(d[bend_cols].to_numpy(), cable_inputs(d), coef)
+    return names
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -121,8 +118,8 @@ def main(argv: list[str] | None = None) -> int:
     free = offline[offline["placement_id"].astype(str).str.startswith("free")]
     if free.empty:
         raise DatasetError("location_residuals: no offline free-sweep session (sim.offline_free_sessions) to calibrate the cables' share on")
-    coef, *_ = np.linalg.lstsq(design(free), free[bend_cols].to_numpy(), rcond=None)
-    fit = free[bend_cols].to_numpy() - design(free) @ coef
+    coef = fit_cable_model(free[bend_cols].to_numpy(), cable_inputs(free))
+    fit = free[bend_cols].to_numpy() - cable_design(cable_inputs(free)) @ coef
     res_cols = add_residuals(offline, bend_cols, coef)
     add_residuals(unseen, bend_cols, coef)
     fbg_cols = list(meta["feature_columns"])
