@@ -10,7 +10,7 @@ ground-truth contact event: its latency, the first sample at which the
 probability reached ``on`` (what the model alone allows), whether the
 hysteresis's hold was what kept it back (the state switched off less than
 ``min_hold_s`` before), the contact force 50 ms after the onset, the kind of
-session, and then the same latencies with other ``on`` thresholds and holds,
+session, and then the same latencies with other ``on`` thresholds (0.3 to 0.95) and holds,
 each with its out-of-fold false alarms per minute (against the vision labels,
 as the threshold rule reads them).
 
@@ -143,7 +143,7 @@ def main(argv: list[str] | None = None) -> int:
         "tail": tail,
         "tail_hold_blocked": sum(e["hold_blocked"] for e in tail),
         "tail_model_late": sum(e["first_p_above_on_ms"] is not None and e["first_p_above_on_ms"] >= p95 for e in tail),
-        "sweep": sweep(table, p, [0.3, 0.4, 0.5, 0.6, 0.7], [0.05, 0.1, 0.25], params.model.threshold_gap, cfg),
+        "sweep": sweep(table, p, [0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95], [0.05, 0.1, 0.25], params.model.threshold_gap, cfg),
         "events": events,
         "seconds": round(time.perf_counter() - t0, 1),
     }
