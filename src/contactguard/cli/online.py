@@ -37,7 +37,9 @@ def _source() -> Any:
     return load_params().source if paths.PARAMS.exists() else None
 
 
-def _load(cfg: Any, tracking_uri: str | None) -> tuple[Any, Any, list[str]]:
+def _load(cfg: Any, tracking_uri: str | None, live: bool = True) -> tuple[Any, Any, list[str]]:
+    """The model, its detector and the notes; ``live``: refuse a model whose
+    inputs the live sources do not carry (a recording's replay has its motors)."""
     from contactguard import artifact
     from contactguard.online.inputs import require_stream_inputs
     from contactguard.online.runner import build_detector
@@ -45,7 +47,8 @@ def _load(cfg: Any, tracking_uri: str | None) -> tuple[Any, Any, list[str]]:
     from contactguard.online.model import check_features
 
     model = check_features(artifact.load(cfg.model_uri, tracking_uri))
-    require_stream_inputs(model, f"runner.stream.kind={cfg.stream.kind}")
+    if live:
+        require_stream_inputs(model, f"runner.stream.kind={cfg.stream.kind}")
     source = _source()
     # lost peaks are held online as ingest held them for training
     detector, notes = build_detector(model, cfg, *([source.fill_nan_max_samples] if source is not None else []))
@@ -197,7 +200,7 @@ def register(app: typer.Typer) -> None:
 
         cfg, tracking_uri = _settings()
         cfg = with_overrides(cfg, {"model_uri": model})
-        mdl, detector, _ = _load(cfg, tracking_uri)
+        mdl, detector, _ = _load(cfg, tracking_uri, live=False)
         rec = read_recording(session, _source())
         check_layout(mdl, rec.meta.channel_names, f"recording {session}", RECORDING_LAYOUT_FIX)
         trace = replay_trace(detector, rec)

@@ -63,7 +63,7 @@ def actuation_names(spec: FeatureSpec, motor_names: Sequence[str], channel_names
     return _names(spec, motor_names, lambda: cable_residual_names(channel_names))
 
 
-def _merged_names(spec: FeatureSpec, motor_names: Sequence[str]) -> list[str]:
+def merged_names(spec: FeatureSpec, motor_names: Sequence[str]) -> list[str]:
     """The columns :func:`merge_actuation` returns: ``cable_residual`` as its inputs."""
     return _names(spec, motor_names, lambda: list(CABLE_INPUTS))
 
@@ -155,7 +155,7 @@ def merge_actuation(
         left, values.rename(columns={"t_ns": "t_motor_ns"}), left_on="t_ns", right_on="t_motor_ns",
         direction="backward", tolerance=int(round(spec.actuation_tolerance_s * 1e9)),
     ).sort_values("_row", kind="stable")
-    names = _merged_names(spec, motor_names)
+    names = merged_names(spec, motor_names)
     # a motor state whose chosen signals are all present; a lost reading counts as none
     has = merged["t_motor_ns"].notna().to_numpy() & merged[names].notna().all(axis=1).to_numpy()
     return merged.loc[has, names].reset_index(drop=True), has

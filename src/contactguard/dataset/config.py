@@ -88,8 +88,9 @@ class FeatureSpec(Section):
     # actuation inputs: the motor state (/cm/motors/state, data/interim/motors.parquet)
     # that align merges onto each FBG sample, the latest at or before it within
     # actuation_tolerance_s (a sample without one is dropped and counted). Off (the
-    # paper, and the default): FBG only. The online runner refuses a model with it
-    # on, since its packets carry FBG channels only (docs/labels.md, features)
+    # paper, and the default): FBG only. The live runner refuses a model with it
+    # on, since its packets carry FBG channels only; sonify and demo replay a
+    # recording's motors with it (docs/labels.md, docs/online.md)
     actuation: bool = False
     # which signals: "position" (position_<m>_m per motor), "tension" (tension_<m>_n
     # per motor), "bend" (the commanded bend (u_1 - u_2) / (2 r), rad, of the first

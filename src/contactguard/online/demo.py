@@ -11,7 +11,6 @@ from contactguard import paths
 from contactguard.errors import DatasetError
 from contactguard.io import atomic_path
 from contactguard import artifact
-from contactguard.online.inputs import require_stream_inputs
 from contactguard.online.model import RECORDING_LAYOUT_FIX, check_features, check_layout
 from contactguard.recordings.sessions_table import read_sessions
 from contactguard.online.runner import build_detector, replay_trace
@@ -65,7 +64,6 @@ def run_demo(cfg: Any, tracking_uri: str | None, session_id: str | None, source:
     row = pick_unseen(session_id)
     sid = str(row["session_id"])
     model = check_features(artifact.load(cfg.model_uri, tracking_uri))
-    require_stream_inputs(model, f"the replay of session {sid}")
     # lost peaks held as ingest held them (source.fill_nan_max_samples)
     detector, _ = build_detector(model, cfg, *([source.fill_nan_max_samples] if source is not None else []))
     session = read_recording(str(row["source_path"]), source)

@@ -24,6 +24,7 @@ from contactguard.decision import Hysteresis, Thresholds
 from contactguard.online.config import RunnerConfig, ThresholdsConfig
 from contactguard.artifact import ModelArtifact
 from contactguard.online.guard import IMPLAUSIBLE, LOST, SampleGuard, plausible_range
+from contactguard.online.motors import MotorInput
 from contactguard.online.osc import OscOut
 from contactguard.online.predictor import Predictor, select_predictor
 from contactguard.recordings.config import SourceConfig
@@ -86,10 +87,13 @@ class Detector:
         self.max_clock_jump_ns = int(max_clock_jump_ns)
         self._last_t: int | None = None
         self._last_clock = 0
-        n_all = len(feature_names(spec, model.channel_names))
+        self._spec = spec
+        n_fbg = len(feature_names(spec, model.channel_names))
+        self._n_fbg = n_fbg
         self._n_sample = len(sample_feature_names(spec, model.channel_names))
-        # float64 here (the predictor's input may be float32): the row align computes
-        self._row = np.zeros(n_all)
+        # float64 here (the predictor's input may be float32): the row align
+        # computes, the FBG features first, then any actuation inputs
+        self._row = np.zeros(len(model.feature_columns) if spec.actuation else n_fbg)
         self._sample = self._row[: self._n_sample]
         self._transform = make_row_transform(spec, model.channel_names, self._sample)
         self._x = predictor.x
@@ -97,12 +101,15 @@ class Detector:
         self._hyst = Hysteresis(thresholds)
         self._window: TemporalWindow | None = None
         use_kernel = feature_kernel.AVAILABLE if kernel is None else kernel
-        self._kernel = feature_kernel.RowKernel(spec, model.channel_names, self._row, self._x) if use_kernel else None
+        self._kernel = feature_kernel.RowKernel(spec, model.channel_names, self._row[:n_fbg], self._x[:n_fbg]) if use_kernel else None
         self._update = None if self._kernel is None else self._kernel.update
         if spec.temporal.enabled and self._kernel is None:
             base = self._sample[temporal_base(spec, model.channel_names)]
-            self._window = TemporalWindow(base.size, spec.temporal.lags_ns, spec.temporal.max_gap_ns, self._row[self._n_sample :])
+            self._window = TemporalWindow(base.size, spec.temporal.lags_ns, spec.temporal.max_gap_ns, self._row[self._n_sample : n_fbg])
             self._base = base
+        # a model with actuation inputs: the motor state (attach_motors), none until attached
+        self.needs_motors = bool(spec.actuation)
+        self.motors: MotorInput | None = None
         self._features = self._row.view()
         self._features.flags.writeable = False
         self.state = False
@@ -122,6 +129,20 @@ class Detector:
                     self._location = walk.predict
                 elif name == "force":
                     self._force = walk.predict
+
+    def attach_motors(self, motor_names: list[str], where: str) -> MotorInput:
+        """The motor input for a stream whose motors are ``motor_names`` (a
+        model with actuation inputs; :class:`~contactguard.online.motors.MotorInput`):
+        push each motor state to it in time order, before the samples it precedes."""
+        self.motors = MotorInput(self._spec, motor_names, self.model.channel_names, self.model.feature_columns[self._n_fbg :], where)
+        return self.motors
+
+    def _actuation(self, values: np.ndarray, t_ns: int) -> bool:
+        # the actuation columns of this sample into the row and the predictor's input
+        if self.motors is None or not self.motors.fill(values, t_ns, self._row[self._n_fbg :]):
+            return False
+        self._x[self._n_fbg :] = self._row[self._n_fbg :]
+        return True
 
     @property
     def has_force(self) -> bool:
@@ -169,6 +190,8 @@ class Detector:
         or without such a regressor)."""
         if self._update is not None:
             self._update(values, t_ns)  # features, window and the predictor's input
+            if self.needs_motors and not self._actuation(values, t_ns):
+                return self._unscored(t_ns, clock_ns)
             p = self._predict()
             self.state = self._hyst.step(p, t_ns if clock_ns is None else clock_ns)
             if self._location is not None:
@@ -177,11 +200,20 @@ class Detector:
         self._transform(values)
         if self._window is not None:
             self._window.update(t_ns, self._base)
-        self._x[:] = self._row
+        self._x[: self._n_fbg] = self._row[: self._n_fbg]
+        if self.needs_motors and not self._actuation(values, t_ns):
+            return self._unscored(t_ns, clock_ns)
         p = self._predict()
         self.state = self._hyst.step(p, t_ns if clock_ns is None else clock_ns)
         if self._location is not None:
             self._where()
+        return p
+
+    def _unscored(self, t_ns: int, clock_ns: int | None) -> float:
+        # no motor state for this sample (as align drops it): no probability, the state holds
+        p = float("nan")
+        self.state = self._hyst.step(p, t_ns if clock_ns is None else clock_ns)
+        self.location = self.force = float("nan")
         return p
 
     @property
@@ -198,6 +230,8 @@ class Detector:
         if self._kernel is not None:
             self._kernel.reset()
         self._row[:] = 0.0
+        if self.motors is not None and not keep_held:
+            self.motors.reset()  # a clock jump keeps it, as it keeps the held peaks: the motors' clock did not jump
         self.state = False
         self.location = self.force = float("nan")
         self._last_t = None
@@ -489,11 +523,22 @@ def replay_trace(detector: Detector, session: Any) -> Any:
 
     src = ReplaySource(session, speed=0)
     detector.reset()
+    # a model with actuation inputs: the recording's motor topic, pushed in time order beside the samples
+    motors = motor_t = motor_v = None
+    if detector.needs_motors:
+        sid = session.meta.session_id
+        motors = detector.attach_motors(list(session.meta.motor_names), f"model {detector.model.uri}, recording of session {sid}")
+        motor_t, motor_v = motors.track(session.motors, f"the recording of session {sid}")
+    m = 0
     t: list[int] = []
     p: list[float] = []
     s: list[int] = []
     loc: list[float] = []
     while (r := src.receive(0.0)) >= 0:
+        if motors is not None and r:
+            while m < len(motor_t) and motor_t[m] <= src.t_ns:
+                motors.push(int(motor_t[m]), motor_v[m])
+                m += 1
         if r and detector.admit(src.values, src.t_ns, src.t_ns) <= 0:
             p.append(detector.step(detector.sample, src.t_ns))
             t.append(src.t_ns)
