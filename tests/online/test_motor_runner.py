@@ -1,9 +1,9 @@
 """A model with actuation inputs (the motor state and the cable residuals),
 replayed as ``contactguard sonify`` and ``demo`` replay a recording: its motor
-topic streamed beside the FBG samples gives align's feature rows and batch
-prediction's probabilities on every sample align kept, no probability where
-align dropped a sample for want of a motor state, and the live runner refuses
-the model in one line."""
+topic streamed beside the FBG samples scores exactly the samples align kept,
+with align's feature rows and batch prediction's probabilities; a hole in the
+motor state sounds as the sensor lost; the live runner refuses the model in
+one line."""
 
 from __future__ import annotations
 
@@ -22,6 +22,7 @@ from contactguard.errors import ModelError
 from contactguard.online.config import RunnerConfig
 from contactguard.online.inputs import require_stream_inputs
 from contactguard.online.runner import build_detector, replay_trace
+from contactguard.online.sound import audio_timeline
 from contactguard.recordings.session import Session, SessionMeta
 from contactguard.vision.labels import label_frames
 from online.conftest import export_onnx, write_model_folder
@@ -78,16 +79,18 @@ def test_replayed_with_its_motors_a_recording_gives_aligns_rows_and_batch_probab
     offline, columns = actuated["offline"], actuated["columns"]
     trace = replay_trace(detector, actuated["recording"])
 
-    # every FBG sample streamed; align kept those with a motor state 0-5 ms before them
-    np.testing.assert_array_equal(trace.t_ns, actuated["all_t"])
-    kept = np.isin(trace.t_ns, offline["t_ns"].to_numpy())
-    assert 0.6 < kept.mean() < 0.95  # the 6 ms lags and the hole are dropped
-    hole = (trace.t_ns - trace.t_ns[0] > HOLE_S[0] * 1e9 + 10_000_000) & (trace.t_ns - trace.t_ns[0] < HOLE_S[1] * 1e9)
-    assert hole.any() and not kept[hole].any()
-    # no probability where align dropped the sample; batch prediction's where it kept it
-    assert np.isnan(trace.p[~kept]).all() and np.isfinite(trace.p[kept]).all()
+    # scored: exactly the samples align kept, those with a motor state 0-5 ms before them
+    np.testing.assert_array_equal(trace.t_ns, offline["t_ns"].to_numpy())
+    all_t = actuated["all_t"]
+    assert 0.6 < len(trace.t_ns) / len(all_t) < 0.95  # the 6 ms lags and the hole are not
     batch = actuated["clf"].predict_proba(offline[columns].to_numpy())[:, 1]
-    assert np.abs(trace.p[kept] - batch).max() <= 1e-6
+    assert np.abs(trace.p - batch).max() <= 1e-6
+    # the hole in the motor state is no input, and the sound says so (the sensor lost), never safe
+    cfg = RunnerConfig(model_uri="unused")
+    _, _, ok = audio_timeline(trace, 1000, cfg.sensor_timeout_s)
+    since_s = np.arange(len(ok)) / 1000 + (trace.start_ns - all_t[0]) / 1e9
+    assert not ok[(since_s > HOLE_S[0] + cfg.sensor_timeout_s + 0.02) & (since_s < HOLE_S[1])].any()
+    assert ok[(since_s > 1.0) & (since_s < 2.0)].all()
     # the last sample's row, FBG features, motor state and cable residuals, is align's
     last = offline[columns].to_numpy()[-1]
     assert trace.t_ns[-1] == offline["t_ns"].iloc[-1]

@@ -6,8 +6,9 @@ features, the latest motor state at or before each sample within
 ``merge_asof``): :class:`MotorInput` keeps the latest state pushed to it and
 fills those columns for one sample the same way (``cable_residual`` from the
 sample's own bending and the map stored in the model's spec). A sample
-without such a state has no probability (NaN: the state holds), as align
-drops it from the dataset.
+without such a state is not scored (``Detector.step`` returns NaN and the
+state holds; the replay leaves it out, so a long hole sounds as the sensor
+lost), as align drops it from the dataset.
 
 Only recordings carry the motor state today (``contactguard sonify`` and
 ``demo`` replay their motor topic beside the FBG samples); the live sources'

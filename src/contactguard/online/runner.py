@@ -540,7 +540,10 @@ def replay_trace(detector: Detector, session: Any) -> Any:
                 motors.push(int(motor_t[m]), motor_v[m])
                 m += 1
         if r and detector.admit(src.values, src.t_ns, src.t_ns) <= 0:
-            p.append(detector.step(detector.sample, src.t_ns))
+            prob = detector.step(detector.sample, src.t_ns)
+            if motors is not None and prob != prob:
+                continue  # no motor state for it: not a valid sample (past the timeout the sound says lost, never safe)
+            p.append(prob)
             t.append(src.t_ns)
             s.append(int(detector.state))
             loc.append(detector.location)
