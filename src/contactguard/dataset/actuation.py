@@ -30,7 +30,7 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-from contactguard.dataset.config import FeatureSpec
+from contactguard.dataset.config import FeatureSpec, TemporalSpec
 from contactguard.errors import DatasetError
 
 
@@ -41,6 +41,11 @@ def motor_names_of(motors: pd.DataFrame) -> list[str]:
 
 # what "cable_residual" merges onto each sample before align has fitted its map
 CABLE_INPUTS = ("cable_tension_diff_n", "cable_tension_sum_n", "cable_stroke_diff_m")
+
+
+def bending_spec(spec: FeatureSpec) -> FeatureSpec:
+    """``spec`` (its reference wavelength and fibre angles) computing the bending vectors alone: what the cable map predicts."""
+    return spec.model_copy(update={"raw": False, "differential": False, "bending": True, "shape": False, "temporal": TemporalSpec(), "actuation": False})
 
 
 def bending_names(channel_names: Sequence[str]) -> list[str]:

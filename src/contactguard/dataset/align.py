@@ -31,6 +31,7 @@ from contactguard.dataset.actuation import (
     CABLE_INPUTS,
     actuation_names,
     bending_names,
+    bending_spec,
     cable_design,
     cable_residual_names,
     cable_residuals,
@@ -38,7 +39,7 @@ from contactguard.dataset.actuation import (
     merge_actuation,
     motor_names_of,
 )
-from contactguard.dataset.config import AlignConfig, FeatureSpec, TemporalSpec
+from contactguard.dataset.config import AlignConfig, FeatureSpec
 from contactguard.dataset.features import compute_stream, feature_names, make_transform
 from contactguard.dataset.offset import ClockEstimate, estimate_clock, fbg_bending_signal, image_signal
 from contactguard.errors import DatasetError
@@ -410,9 +411,8 @@ def _fitted_spec(
 
 def _bending(result: SessionAlignment, spec: FeatureSpec, channel_names: list[str]) -> np.ndarray:
     """The labelled samples' bending vectors (n, 2 x nodes), ppm, against the spec's reference."""
-    bend = spec.model_copy(update={"raw": False, "differential": False, "bending": True, "shape": False, "temporal": TemporalSpec(), "actuation": False})
     w = result.wavelength_nm if result.wavelength_nm is not None else np.empty((0, len(channel_names)))
-    return make_transform(bend, channel_names)(w) if len(w) else np.empty((0, len(bending_names(channel_names))))
+    return make_transform(bending_spec(spec), channel_names)(w) if len(w) else np.empty((0, len(bending_names(channel_names))))
 
 
 def _fit_cable_model(

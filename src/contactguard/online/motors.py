@@ -23,8 +23,8 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-from contactguard.dataset.actuation import CABLE_INPUTS, actuation_names, actuation_values, bending_names, cable_residuals, merged_names
-from contactguard.dataset.config import FeatureSpec, TemporalSpec
+from contactguard.dataset.actuation import CABLE_INPUTS, actuation_names, actuation_values, bending_names, bending_spec, cable_residuals, merged_names
+from contactguard.dataset.config import FeatureSpec
 from contactguard.errors import ModelError
 
 
@@ -62,8 +62,7 @@ class MotorInput:
                 raise ModelError(f"{where}: the model's spec has cable_residual without its fitted cable_model; retrain it (align fits the map)")
             self._cable = np.asarray(spec.cable_model, dtype=np.float64)
             self._bend = np.zeros(len(bending_names(channel_names)))
-            bend = spec.model_copy(update={"raw": False, "differential": False, "bending": True, "shape": False, "temporal": TemporalSpec(), "actuation": False})
-            self._bend_of = make_row_transform(bend, channel_names, self._bend)
+            self._bend_of = make_row_transform(bending_spec(spec), channel_names, self._bend)
 
     def track(self, motors: pd.DataFrame, source: str) -> tuple[np.ndarray, np.ndarray]:
         """A recording's motor table as ``(t_ns, states)``, in time order, each
