@@ -37,7 +37,7 @@ import pandas as pd
 
 from contactguard import paths
 from contactguard.config import load_params
-from contactguard.dataset.actuation import actuation_names, fit_cable_model, merge_actuation, motor_names_of
+from contactguard.dataset.actuation import actuation_names, bending_spec, fit_cable_model, merge_actuation, motor_names_of
 from contactguard.dataset.config import FeatureSpec, TemporalSpec
 from contactguard.dataset.features import feature_names
 from contactguard.evaluation.evaluate import out_of_fold_metrics
@@ -70,8 +70,7 @@ KEYS = ("false_alarms_per_min", "false_alarms_per_min_vision", "n_missed", "n_ev
 def cable_residuals(table: pd.DataFrame, fbg: pd.DataFrame, base: FeatureSpec, channels: list[str]) -> pd.DataFrame:
     """The bending the cables alone do not explain (analysis/location_residuals.py): the
     linear map from the motor state fitted on the offline free-sweep sessions."""
-    spec = base.model_copy(update={"bending": True, "shape": False, "temporal": TemporalSpec(lags_ms=()), "actuation": False})
-    bend = stream_features(table, fbg, spec, channels).reset_index(drop=True)
+    bend = stream_features(table, fbg, bending_spec(base), channels).reset_index(drop=True)
     d = pd.concat([table[ACTUATION].reset_index(drop=True), bend], axis=1)
     free = (table["placement_id"].astype(str).str.startswith("free")).to_numpy()
     cols = list(bend.columns)
