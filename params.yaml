@@ -348,6 +348,10 @@ runner:
     - f2_n2
     allow_from: []
     osc_address: /contactguard/fbg
+    motor_names:
+    - left
+    - right
+    osc_motor_address: /contactguard/motors
     replay_path: null
     replay_speed: 1.0
     lsl_name: contactguard-fbg

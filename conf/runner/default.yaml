@@ -15,6 +15,11 @@ stream:
   channel_names: [f0_n0, f0_n1, f0_n2, f1_n0, f1_n1, f1_n2, f2_n0, f2_n1, f2_n2]
   allow_from: []       # sender IPs accepted; empty: any
   osc_address: /contactguard/fbg
+  # a model with actuation inputs (align.features.actuation): the motor state,
+  # every position (m) then every tension (N) in this order, as CGMO packets
+  # (udp) or OSC messages to osc_motor_address (docs/online.md)
+  motor_names: [left, right]
+  osc_motor_address: /contactguard/motors
   replay_path: null
   replay_speed: 1.0    # 0: as fast as possible
   lsl_name: contactguard-fbg

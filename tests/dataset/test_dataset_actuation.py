@@ -144,3 +144,19 @@ def test_cable_residuals_without_a_free_sweep_session_are_refused_in_one_line(da
         build_dataset(s.sessions, s.fbg, labels, s.ground_truth, _cfg(params, actuation_signals=["cable_residual"]), motors=motors, progress=False)
     msg = str(err.value)
     assert "\n" not in msg and "cable_residual" in msg and "free sweeps" in msg
+
+
+def test_one_motor_message_maps_to_the_columns_align_merges_from_the_table() -> None:
+    from contactguard.dataset.actuation import actuation_map, actuation_values, merged_names, state_columns
+
+    names = ["left", "right", "roll"]
+    rng = np.random.default_rng(3)
+    table = pd.DataFrame({"t_ns": np.arange(50, dtype=np.int64)})
+    for c in state_columns(names):
+        table[c] = rng.normal(0.0, 1e-3, 50) if c.startswith("position") else rng.uniform(2.0, 20.0, 50)
+    assert state_columns(names) == ["position_left_m", "position_right_m", "position_roll_m", "tension_left_n", "tension_right_n", "tension_roll_n"]
+    spec = FeatureSpec(actuation=True, actuation_signals=("position", "tension", "bend", "tension_balance", "cable_residual"))
+    expected = actuation_values(table, spec, names, "test")[merged_names(spec, names)].to_numpy()
+    got = table[state_columns(names)].to_numpy() @ actuation_map(spec, names, "test").T
+    assert got.shape == expected.shape == (50, 3 + 3 + 1 + 2 + 3)
+    np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-15)

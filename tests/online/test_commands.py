@@ -96,18 +96,19 @@ def test_demo_without_a_pipeline_run_says_what_to_do(tmp_path: Path, monkeypatch
     assert isinstance(res.exception, DatasetError) and "dvc repro" in str(res.exception)
 
 
-def test_run_refuses_a_model_that_needs_actuation_inputs_in_one_line(tiny_model: TinyModel, csv_session: Path, tmp_path: Path) -> None:
-    # given a model trained with the motor state as inputs; the stream carries FBG only
+def test_run_refuses_a_model_that_needs_actuation_inputs_on_a_stream_without_them_in_one_line(tiny_model: TinyModel, csv_session: Path, tmp_path: Path) -> None:
+    # given a model trained with the motor state as inputs; an LSL stream carries FBG only
     spec = {**tiny_model.spec, "actuation": True, "actuation_signals": ["bend", "tension_balance"]}
     other = write_model_folder(tmp_path / "actuated", tiny_model.clf, tiny_model.onnx_bytes, tiny_model.channel_names, spec)
     out = subprocess.run(
-        [sys.executable, "-c", "from contactguard.cli import main; main()", "run", "--replay", str(csv_session), "--model", str(other), "--speed", "0"],
+        [sys.executable, "-c", "from contactguard.cli import main; main()", "run", "--source", "lsl", "--model", str(other)],
         capture_output=True, text=True, cwd=tmp_path, timeout=120,
     )
     assert out.returncode == 2
     err = out.stderr.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: ") and "Traceback" not in out.stderr
-    assert str(other) in err[0] and "actuation inputs (bend, tension_balance)" in err[0] and "align.features.actuation=false" in err[0]
+    assert str(other) in err[0] and "actuation inputs (bend, tension_balance)" in err[0] and "runner.stream.kind=lsl" in err[0]
+    assert "udp or osc or replay" in err[0] and "align.features.actuation=false" in err[0]
 def _cli(args: list[str], cwd: Path, env: dict[str, str] | None = None, timeout: float = 120) -> subprocess.CompletedProcess[str]:
     import os
 

@@ -2,8 +2,10 @@
 replayed as ``contactguard sonify`` and ``demo`` replay a recording: its motor
 topic streamed beside the FBG samples scores exactly the samples align kept,
 with align's feature rows and batch prediction's probabilities; a hole in the
-motor state sounds as the sensor lost; the live runner refuses the model in
-one line."""
+motor state sounds as the sensor lost. Live, the same recording sent as FBG
+and motor packets (UDP) gives the same probabilities; a motor stream that
+stops while the FBG samples go on reports the sensor lost; an LSL stream,
+FBG only, is refused in one line."""
 
 from __future__ import annotations
 
@@ -110,9 +112,15 @@ def test_a_recording_without_the_models_motor_inputs_is_refused_in_one_line(actu
     with pytest.raises(ModelError) as err:
         replay_trace(detector, Session(meta=renamed, fbg=rec.fbg, frames=rec.frames, motors=rec.motors))
     assert "\n" not in str(err.value) and "position_left_m" in str(err.value) and "['a', 'b']" in str(err.value)
-    # live, the packets carry FBG only: refused before the runner starts
-    with pytest.raises(ModelError, match="carries FBG channels only"):
-        require_stream_inputs(model, "runner.stream.kind=udp")
+    # an LSL inlet carries FBG only: refused before the runner starts; udp, osc and replay carry the motors
+    with pytest.raises(ModelError) as err:
+        require_stream_inputs(model, "lsl")
+    assert "\n" not in str(err.value) and "runner.stream.kind=lsl carries FBG channels only" in str(err.value)
+    for kind in ("udp", "osc", "replay"):
+        require_stream_inputs(model, kind)
+    # live, the motors named in runner.stream.motor_names must be the model's
+    with pytest.raises(ModelError, match=r"runner.stream.motor_names.*\['a', 'b'\]"):
+        detector.attach_motors(["a", "b"], "model m, runner.stream.motor_names")
 
 
 def test_sonify_renders_a_recording_through_a_model_with_motor_inputs(actuated: dict[str, Any], tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -128,3 +136,122 @@ def test_sonify_renders_a_recording_through_a_model_with_motor_inputs(actuated: 
     res = CliRunner().invoke(app, ["sonify", str(folder), "-o", str(out), "--model", str(actuated["folder"])])
     assert res.exit_code == 0, res.output
     assert out.stat().st_size > 44 and "samples in collision" in res.output
+
+
+def _packets(recording: Session) -> list[bytes]:
+    """The recording as a rig's bridge sends it: FBG and motor packets (float64)
+    in time order, each motor state before the samples at or after its time."""
+    from contactguard.online import packet
+    from contactguard.online.sources import ReplaySource
+
+    src = ReplaySource(recording, speed=0, motors=True)
+    out, m = [], 0
+    while (r := src.receive(0.0)) >= 0:
+        if r == 2:
+            out.append(packet.encode(m, src.motor_t_ns, src.motor_values, float64=True, magic=packet.MOTOR_MAGIC))
+            m += 1
+        elif r == 1:
+            out.append(packet.encode(src.seq, src.t_ns, src.values, float64=True))
+    return out
+
+
+def _live_runner(model: Any, cfg: RunnerConfig, out_port: int) -> tuple[Any, Any]:
+    from contactguard.online.osc import OscOut
+    from contactguard.online.runner import Runner
+    from contactguard.online.sources import UdpSource
+
+    detector, _ = build_detector(model, cfg)
+    motors = detector.attach_motors(cfg.stream.motor_names, "model under test, runner.stream.motor_names")
+    src = UdpSource("127.0.0.1", 0, len(model.channel_names), motor_values=len(motors.state_names))
+    return Runner(detector, src, OscOut("127.0.0.1", out_port), cfg, trace=True), src
+
+
+def test_live_udp_with_motor_packets_gives_batch_probabilities_on_alignss_samples(actuated: dict[str, Any]) -> None:
+    import socket
+    import threading
+    import time
+
+    from online.test_runner import Receiver
+
+    model = load_model(str(actuated["folder"]))
+    receiver = Receiver()
+    cfg = RunnerConfig(model_uri="unused", sensor_timeout_s=5.0)
+    runner, src = _live_runner(model, cfg, receiver.port)
+    packets = _packets(actuated["recording"])
+    th = threading.Thread(target=runner.run, kwargs={"duration_s": 30.0}, daemon=True)
+    th.start()
+    assert runner.ready.wait(5)
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    for i, data in enumerate(packets):
+        tx.sendto(data, src.address)
+        if i % 50 == 49:
+            time.sleep(0.002)  # no burst longer than the receive buffer
+    # a reordered motor state (older than the one held) is dropped, never used
+    tx.sendto(packets[0] if packets[0][:4] == b"CGMO" else packets[1], src.address)
+    tx.close()
+    n_fbg = len(actuated["all_t"])
+    end = time.monotonic() + 10
+    while runner.stats.motor_states_stale == 0 and time.monotonic() < end:
+        time.sleep(0.01)
+    runner.stop()
+    th.join(5)
+    runner.out.close()
+    src.close()
+    receiver.close()
+    offline, columns = actuated["offline"], actuated["columns"]
+    stats = runner.snapshot()
+    assert stats.received == n_fbg and stats.dropped == {} and stats.motor_states_stale == 1
+    assert stats.motor_states == len(packets) - n_fbg
+    # the samples without a motor state in time are not scored, as align drops them
+    assert stats.motor_missing == n_fbg - len(offline)
+    t, p, _ = runner.trace_arrays()
+    np.testing.assert_array_equal(t, offline["t_ns"].to_numpy())
+    batch = actuated["clf"].predict_proba(offline[columns].to_numpy())[:, 1]
+    assert np.abs(p - batch).max() <= 1e-6
+    assert np.abs(runner.detector.features - offline[columns].to_numpy()[-1]).max() <= 1e-9
+
+
+def test_a_live_motor_stream_that_stops_reports_the_sensor_lost(actuated: dict[str, Any]) -> None:
+    import socket
+    import threading
+    import time
+
+    from contactguard.online import packet
+    from online.test_runner import Receiver
+
+    model = load_model(str(actuated["folder"]))
+    receiver = Receiver()
+    cfg = RunnerConfig(model_uri="unused", sensor_timeout_s=0.1)
+    runner, src = _live_runner(model, cfg, receiver.port)
+    th = threading.Thread(target=runner.run, kwargs={"duration_s": 10.0}, daemon=True)
+    th.start()
+    assert runner.ready.wait(5)
+    rec = actuated["recording"]
+    fbg = rec.fbg[model.channel_names].to_numpy()
+    state = rec.motors[["position_left_m", "position_right_m", "tension_left_n", "tension_right_n"]].to_numpy()
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    t0 = time.monotonic_ns()
+    stopped_at = 0  # just after the last sample with a motor state was sent
+    for i in range(100):  # 1 s at 100 Hz, the motors stop after 0.5 s
+        t = t0 + i * 10_000_000
+        if i < 50:
+            tx.sendto(packet.encode(i, t - 1_000_000, state[i], float64=True, magic=packet.MOTOR_MAGIC), src.address)
+        tx.sendto(packet.encode(i, t, fbg[i], float64=True), src.address)
+        if i == 49:
+            stopped_at = time.monotonic_ns()
+        time.sleep(max(0.0, (t + 10_000_000 - time.monotonic_ns()) / 1e9))
+    tx.close()
+    time.sleep(0.05)
+    runner.stop()
+    th.join(5)
+    runner.out.close()
+    src.close()
+    receiver.close()
+    sensor = [(ts, v) for ts, a, v in receiver.messages if a.endswith("/sensor")]
+    ok_at = min(ts for ts, v in sensor if v == 1)
+    lost_after = [ts for ts, v in sensor if v == 0 and ts > stopped_at]
+    assert ok_at < stopped_at and lost_after, sensor
+    # lost within the timeout (slack for a loaded machine), and the FBG samples went on without a probability
+    assert 0.099 <= (lost_after[0] - stopped_at) / 1e9 <= 0.1 + 0.25
+    assert runner.stats.sensor_lost_events >= 1 and runner.stats.motor_missing >= 40
+    assert len(receiver.values("probability")) <= 51

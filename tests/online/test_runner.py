@@ -292,6 +292,57 @@ def test_osc_source_takes_floats_and_drops_the_rest() -> None:
     assert src.values[0] == 1550.0 and np.isnan(src.values[1])
 
 
+def test_motor_states_come_as_their_own_messages_and_a_source_without_motors_drops_them() -> None:
+    from pythonosc.osc_message_builder import OscMessageBuilder
+
+    def msg(address: str, values: list[Any]) -> bytes:
+        b = OscMessageBuilder(address)
+        for x in values:
+            b.add_arg(x)
+        return b.build().dgram
+
+    state = [1e-3, -1e-3, 6.5, 3.5]  # positions left, right; tensions left, right
+    sent = (
+        msg("/contactguard/motors", state),
+        msg("/contactguard/motors", state[:3]),
+        msg("/contactguard/motors", [1.0, "x", 2.0, 3.0]),
+        msg("/contactguard/fbg", [1550.0, 1552.0, 1554.0]),
+    )
+    results, drops = {}, {}
+    for n_motor in (4, 0):
+        src = OscSource("127.0.0.1", 0, 3, motor_values=n_motor)
+        tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        for d in sent:
+            tx.sendto(d, src.address)
+        results[n_motor] = [src.receive(1.0) for _ in sent]
+        drops[n_motor] = dict(src.drops)
+        if n_motor:  # OSC floats are float32
+            np.testing.assert_array_equal(src.motor_values, np.float32(state))
+            assert src.motor_t_ns <= src.t_ns
+        tx.close()
+        src.close()
+    assert results == {4: [2, 0, 0, 1], 0: [0, 0, 0, 1]}
+    assert drops == {4: {"motor_wrong_channels": 1, "motor_bad_type": 1}, 0: {"motor_unused": 3}}
+
+    # over UDP: the CGMO packet beside the FBG packets, on the FBG packets' clock
+    udp = {}
+    for n_motor in (4, 0):
+        src = UdpSource("127.0.0.1", 0, 9, motor_values=n_motor)
+        tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        for d in (
+            packet.encode(0, 990, np.asarray(state), float64=True, magic=packet.MOTOR_MAGIC),
+            packet.encode(1, 995, np.asarray(state[:3]), magic=packet.MOTOR_MAGIC),
+            packet.encode(0, 1000, np.full(9, 1550.0)),
+        ):
+            tx.sendto(d, src.address)
+        udp[n_motor] = ([src.receive(1.0) for _ in range(3)], dict(src.drops))
+        if n_motor:
+            assert list(src.motor_values) == state and src.motor_t_ns == 990 and src.t_ns == 1000
+        tx.close()
+        src.close()
+    assert udp == {4: ([2, 0, 1], {"motor_wrong_channels": 1}), 0: ([0, 0, 1], {"motor_unused": 2})}
+
+
 def test_probability_sent_is_clamped_and_never_nan(receiver: Receiver) -> None:
     out = OscOut("127.0.0.1", receiver.port)
     for p in (float("nan"), -0.5, 1.7, 0.25):

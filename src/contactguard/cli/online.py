@@ -39,7 +39,7 @@ def _source() -> Any:
 
 def _load(cfg: Any, tracking_uri: str | None, live: bool = True) -> tuple[Any, Any, list[str]]:
     """The model, its detector and the notes; ``live``: refuse a model whose
-    inputs the live sources do not carry (a recording's replay has its motors)."""
+    inputs ``runner.stream.kind`` does not carry (a recording's replay has its motors)."""
     from contactguard import artifact
     from contactguard.online.inputs import require_stream_inputs
     from contactguard.online.runner import build_detector
@@ -48,7 +48,7 @@ def _load(cfg: Any, tracking_uri: str | None, live: bool = True) -> tuple[Any, A
 
     model = check_features(artifact.load(cfg.model_uri, tracking_uri))
     if live:
-        require_stream_inputs(model, f"runner.stream.kind={cfg.stream.kind}")
+        require_stream_inputs(model, cfg.stream.kind)
     source = _source()
     # lost peaks are held online as ingest held them for training
     detector, notes = build_detector(model, cfg, *([source.fill_nan_max_samples] if source is not None else []))
@@ -142,7 +142,9 @@ def register(app: typer.Typer) -> None:
                 raise ContactguardError("runner.stream.kind=replay needs a session: give --replay PATH")
             session = read_recording(stream.replay_path, _source())
             check_layout(mdl, session.meta.channel_names, f"recording {stream.replay_path}", RECORDING_LAYOUT_FIX)
-            src: Any = ReplaySource(session, stream.replay_speed)
+            if detector.needs_motors:
+                detector.attach_motors(list(session.meta.motor_names), f"model {mdl.uri}, recording {stream.replay_path}")
+            src: Any = ReplaySource(session, stream.replay_speed, motors=detector.needs_motors)
             where = f"session {stream.replay_path} at {stream.replay_speed:g}x"
         elif stream.kind == "lsl":
             src = LslSource(stream.lsl_name, len(stream.channel_names))
@@ -150,10 +152,16 @@ def register(app: typer.Typer) -> None:
             where = f"LSL stream {stream.lsl_name!r}"
         else:
             check_layout(mdl, stream.channel_names, "runner.stream.channel_names")
+            n_motor = 0
+            if detector.needs_motors:
+                n_motor = len(detector.attach_motors(stream.motor_names, f"model {mdl.uri}, runner.stream.motor_names").state_names)
             cls = UdpSource if stream.kind == "udp" else OscSource
-            kwargs = {"address": stream.osc_address} if stream.kind == "osc" else {}
-            src = cls(stream.host, stream.port, len(stream.channel_names), allow_from=stream.allow_from, **kwargs)
+            kwargs: dict[str, Any] = {"address": stream.osc_address, "motor_address": stream.osc_motor_address} if stream.kind == "osc" else {}
+            src = cls(stream.host, stream.port, len(stream.channel_names), allow_from=stream.allow_from, motor_values=n_motor, **kwargs)
             where = f"{stream.kind} on {src.address[0]}:{src.address[1]}"
+            if n_motor:
+                carried = "CGMO packets" if stream.kind == "udp" else f"{stream.osc_motor_address} messages"
+                where += f", motor states of {', '.join(stream.motor_names)} as {carried}"
         console.print(f"model {mdl.describe()}")
         for note in notes:
             console.print(f"  {note}")

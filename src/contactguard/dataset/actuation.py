@@ -120,6 +120,30 @@ def actuation_values(motors: pd.DataFrame, spec: FeatureSpec, motor_names: Seque
     return out
 
 
+def state_columns(motor_names: Sequence[str]) -> list[str]:
+    """One motor state as a row of numbers: every motor's position, then every
+    motor's tension (``position_<m>_m``..., ``tension_<m>_n``...), the
+    recording's motors table without ``t_ns``; what a live motor message carries."""
+    from contactguard.recordings.session import motor_columns
+
+    return motor_columns(list(motor_names))[1:]
+
+
+def actuation_map(spec: FeatureSpec, motor_names: Sequence[str], source: str) -> np.ndarray:
+    """The matrix ``A`` (len(merged_names), len(state_columns)) with
+    ``merged = A @ state`` for one motor state in :func:`state_columns` order.
+
+    Every merged column is linear in the state (a copy, a difference or sum of
+    two motors, a stroke difference over the lever arm), so ``A`` is read off
+    :func:`actuation_values` at the unit states: one definition of the inputs,
+    for a table (align, a replay) and for one message at a time (the live runner).
+    """
+    columns = state_columns(motor_names)
+    unit = pd.DataFrame(np.eye(len(columns)), columns=columns)
+    unit.insert(0, "t_ns", np.zeros(len(columns), np.int64))
+    return actuation_values(unit, spec, motor_names, source)[merged_names(spec, motor_names)].to_numpy(np.float64).T.copy()
+
+
 def cable_design(inputs: np.ndarray) -> np.ndarray:
     """``[1, T_1 - T_2, T_1 + T_2, u_1 - u_2]`` per row, from the :data:`CABLE_INPUTS` columns (n, 3)."""
     inputs = np.asarray(inputs, dtype=np.float64)

@@ -45,6 +45,11 @@ class StreamConfig(Section):
     # Sender addresses accepted; empty accepts any.
     allow_from: list[str] = Field(default_factory=list)
     osc_address: str = "/contactguard/fbg"
+    # a model with actuation inputs: the rig's motors, in the order a motor
+    # state lists them (every position, then every tension: docs/online.md),
+    # sent as CGMO packets (udp) or to osc_motor_address (osc)
+    motor_names: list[str] = Field(default_factory=lambda: ["left", "right"], min_length=1)
+    osc_motor_address: str = "/contactguard/motors"
     replay_path: str | None = None
     replay_speed: float = Field(default=1.0, ge=0)
     lsl_name: str = "contactguard-fbg"
@@ -69,11 +74,11 @@ class StreamConfig(Section):
                 raise ValueError(f"{a!r} is not an IP address; give the sender's address, e.g. 192.168.1.20") from None
         return v
 
-    @field_validator("channel_names")
+    @field_validator("channel_names", "motor_names")
     @classmethod
     def _unique(cls, v: list[str]) -> list[str]:
         if len(set(v)) != len(v):
-            raise ValueError("channel names must be unique")
+            raise ValueError("names must be unique")
         return v
 
 

@@ -7,23 +7,24 @@ features, the latest motor state at or before each sample within
 fills those columns for one sample the same way (``cable_residual`` from the
 sample's own bending and the map stored in the model's spec). A sample
 without such a state is not scored (``Detector.step`` returns NaN and the
-state holds; the replay leaves it out, so a long hole sounds as the sensor
-lost), as align drops it from the dataset.
+state holds; the runner and the replay leave it out, so a long hole sounds
+as the sensor lost), as align drops it from the dataset.
 
-Only recordings carry the motor state today (``contactguard sonify`` and
-``demo`` replay their motor topic beside the FBG samples); the live sources'
-packets carry FBG channels only, so ``contactguard run`` refuses such a model
-(``online.inputs``).
+A motor state is one row of numbers, every motor's position then every
+motor's tension (``dataset.actuation.state_columns``): what the recording's
+motor topic holds, what a replay interleaves with its samples, and what the
+live sources take (the ``CGMO`` packet beside the FBG packets over UDP, or
+``runner.stream.osc_motor_address`` over OSC; docs/online.md).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
-import pandas as pd
 
-from contactguard.dataset.actuation import CABLE_INPUTS, actuation_names, actuation_values, bending_names, bending_spec, cable_residuals, merged_names
+from contactguard.dataset.actuation import CABLE_INPUTS, actuation_map, actuation_names, bending_names, bending_spec, cable_residuals, merged_names, state_columns
 from contactguard.dataset.config import FeatureSpec
 from contactguard.errors import ModelError
 
@@ -31,10 +32,11 @@ from contactguard.errors import ModelError
 class MotorInput:
     """The actuation columns of ``spec`` for one sample at a time.
 
-    ``motor_names``: the recording's motors, in recorded order;
+    ``motor_names``: the stream's motors (a recording's, in recorded order;
+    live, ``runner.stream.motor_names``);
     ``expected``: the model's actuation feature columns (its
     ``feature_columns`` after the FBG features), which the recording's motors
-    must give; ``where`` names the model and the recording in a refusal."""
+    must give; ``where`` names the model and the stream in a refusal."""
 
     def __init__(self, spec: FeatureSpec, motor_names: Sequence[str], channel_names: Sequence[str], expected: Sequence[str], where: str) -> None:
         from contactguard.dataset.features import make_row_transform
@@ -42,12 +44,18 @@ class MotorInput:
         names = actuation_names(spec, motor_names, channel_names)
         if names != list(expected):
             raise ModelError(
-                f"{where}: the model's actuation inputs are {list(expected)} but the recording's motors {list(motor_names)} give {names}; "
-                "replay a recording of the rig the model was trained on"
+                f"{where}: the model's actuation inputs are {list(expected)} but the motors {list(motor_names)} give {names}; "
+                "feed it the motors of the rig it was trained on (a recording's motor topic; live, runner.stream.motor_names)"
             )
         self.spec = spec
         self.motor_names = list(motor_names)
         self.columns = merged_names(spec, motor_names)
+        # what a motor message carries, and the map from it to the merged columns
+        self.state_names = state_columns(motor_names)
+        full = actuation_map(spec, motor_names, where)
+        # only the state's numbers some column uses (a lost reading of another one is no loss, as in align)
+        self._used = np.flatnonzero((full != 0).any(axis=0))
+        self._map = np.ascontiguousarray(full[:, self._used])
         self._tol_ns = int(round(spec.actuation_tolerance_s * 1e9))
         self._t: int | None = None
         self._v = np.full(len(self.columns), np.nan)
@@ -64,18 +72,15 @@ class MotorInput:
             self._bend = np.zeros(len(bending_names(channel_names)))
             self._bend_of = make_row_transform(bending_spec(spec), channel_names, self._bend)
 
-    def track(self, motors: pd.DataFrame, source: str) -> tuple[np.ndarray, np.ndarray]:
-        """A recording's motor table as ``(t_ns, states)``, in time order, each
-        state in :attr:`columns` order (what :meth:`push` takes)."""
-        if motors is None or motors.empty:
-            raise ModelError(f"{source} has no motor state (/cm/motors/state) but the model needs actuation inputs; replay a recording with its motors")
-        values = actuation_values(motors, self.spec, self.motor_names, source).sort_values("t_ns", kind="stable")
-        return values["t_ns"].to_numpy(np.int64), values[self.columns].to_numpy(np.float64)
-
-    def push(self, t_ns: int, state: np.ndarray) -> None:
-        """The motor state at device time ``t_ns`` (the latest one wins)."""
+    def push(self, t_ns: int, state: np.ndarray) -> bool:
+        """The motor state ``state`` (:attr:`state_names` order) at device time
+        ``t_ns``; the latest wins. False (nothing kept) for a state older than
+        the one held: a reordered message must not replace a newer state."""
+        if self._t is not None and t_ns < self._t:
+            return False
         self._t = int(t_ns)
-        self._v[:] = state
+        np.dot(self._map, np.asarray(state, dtype=np.float64)[self._used], out=self._v)
+        return True
 
     def reset(self) -> None:
         self._t = None
@@ -96,3 +101,18 @@ class MotorInput:
             j += width
             k += used
         return True
+
+
+def recorded_states(session: Any, where: str) -> tuple[np.ndarray, np.ndarray]:
+    """A recording's motor topic as ``(t_ns, states)`` in time order, each
+    state in :func:`~contactguard.dataset.actuation.state_columns` order (what
+    :meth:`MotorInput.push` takes); ``where`` names the recording."""
+    motors = session.motors
+    if motors is None or motors.empty:
+        raise ModelError(f"{where} has no motor state (/cm/motors/state) but the model needs actuation inputs; replay a recording with its motors")
+    names = state_columns(session.meta.motor_names)
+    missing = [c for c in names if c not in motors.columns]
+    if missing:
+        raise ModelError(f"{where}: its motor state lacks {', '.join(missing)} for its motors {list(session.meta.motor_names)}; re-record or re-export it")
+    motors = motors.sort_values("t_ns", kind="stable")
+    return motors["t_ns"].to_numpy(np.int64), np.ascontiguousarray(motors[names].to_numpy(np.float64))

@@ -281,6 +281,10 @@ class RunStats:
     sensor_lost_events: int = 0
     sensor_fault_events: int = 0
     state_changes: int = 0
+    # a model with actuation inputs: motor states taken, and those older than the one held (dropped)
+    motor_states: int = 0
+    motor_states_stale: int = 0
+    motor_missing: int = 0  # admitted samples without a motor state in time: not scored
     osc_sent: int = 0
     osc_send_errors: int = 0
     duration_s: float = 0.0
@@ -381,6 +385,8 @@ class Runner:
         tt, tp, ts, step_ns = self.trace_t, self.trace_p, self.trace_state, self.step_ns
         timeout_ns, hb_ns, status_ns, fault_after = self.timeout_ns, self.heartbeat_ns, self.status_ns, self.fault_after
         receive = src.receive
+        # a model with actuation inputs: the source's motor states (receive() == 2) go to the detector
+        push_motor = det.motors.push if det.motors is not None else None
         # a replay is its own clock: only a live source is polled
         spin_ns = self.busy_poll_ns if live else 0
         stats = self.stats
@@ -459,18 +465,23 @@ class Runner:
                             stats.lost_peaks_dropped += 1
                         continue
                     bad_run = 0
-                    last_ok = now
                     if code == CLOCK_JUMP:
                         # a new segment: the sound engine hears the fault, then the sensor ok again
                         stats.clock_jumps += 1
                         send_sensor(SENSOR_FAULT)
                         sensor = SENSOR_FAULT
-                    if sensor != SENSOR_OK:
-                        sensor = self.sensor = SENSOR_OK
-                        send_sensor(SENSOR_OK)
                     p = step(sample, t_ns, now if live else None)
                     if timing:
                         step_ns.append(perf() - t0)
+                    if p != p:
+                        # no motor state for it (a model with actuation inputs): no probability,
+                        # and no valid sample, so a hole in the motor states ends as the sensor lost
+                        stats.motor_missing += 1
+                        continue
+                    last_ok = now
+                    if sensor != SENSOR_OK:
+                        sensor = self.sensor = SENSOR_OK
+                        send_sensor(SENSOR_OK)
                     s = int(det.state)
                     send_p(p)
                     if s != state:
@@ -492,6 +503,11 @@ class Runner:
                     if n == limit:
                         stats.ended = "max_samples"
                         break
+                elif r == 2:
+                    if push_motor is not None and push_motor(src.motor_t_ns, src.motor_values):
+                        stats.motor_states += 1
+                    else:
+                        stats.motor_states_stale += 1
                 elif r < 0:
                     stats.ended = "end of stream"
                     break
@@ -521,25 +537,21 @@ def replay_trace(detector: Detector, session: Any) -> Any:
     from contactguard.online.sound import Trace
     from contactguard.online.sources import ReplaySource
 
-    src = ReplaySource(session, speed=0)
     detector.reset()
-    # a model with actuation inputs: the recording's motor topic, pushed in time order beside the samples
-    motors = motor_t = motor_v = None
+    # a model with actuation inputs: the recording's motor topic, each state before the samples it precedes
+    motors = None
     if detector.needs_motors:
-        sid = session.meta.session_id
-        motors = detector.attach_motors(list(session.meta.motor_names), f"model {detector.model.uri}, recording of session {sid}")
-        motor_t, motor_v = motors.track(session.motors, f"the recording of session {sid}")
-    m = 0
+        where = f"model {detector.model.uri}, recording of session {session.meta.session_id}"
+        motors = detector.attach_motors(list(session.meta.motor_names), where)
+    src = ReplaySource(session, speed=0, motors=motors is not None)
     t: list[int] = []
     p: list[float] = []
     s: list[int] = []
     loc: list[float] = []
     while (r := src.receive(0.0)) >= 0:
-        if motors is not None and r:
-            while m < len(motor_t) and motor_t[m] <= src.t_ns:
-                motors.push(int(motor_t[m]), motor_v[m])
-                m += 1
-        if r and detector.admit(src.values, src.t_ns, src.t_ns) <= 0:
+        if r == 2:
+            motors.push(src.motor_t_ns, src.motor_values)  # type: ignore[union-attr]
+        elif r and detector.admit(src.values, src.t_ns, src.t_ns) <= 0:
             prob = detector.step(detector.sample, src.t_ns)
             if motors is not None and prob != prob:
                 continue  # no motor state for it: not a valid sample (past the timeout the sound says lost, never safe)

@@ -3,7 +3,11 @@ or a Lab Streaming Layer inlet.
 
 Every source has one method, ``receive(timeout_s)``: 1 when a sample is ready
 (``values``, shape (C,), ``t_ns`` and ``seq`` hold it until the next call), 0
-when nothing valid came in time, -1 when the stream has ended. A bad packet is
+when nothing valid came in time, -1 when the stream has ended. A source made
+for a model with actuation inputs (``motor_values`` > 0 values per state) also
+returns 2 when a motor state is ready (``motor_values`` and ``motor_t_ns``,
+:func:`~contactguard.dataset.actuation.state_columns` order); made without,
+it drops motor messages as ``motor_unused``. A bad packet is
 never an exception: it is dropped, counted by reason in ``drops``, and
 ``receive`` returns 0. The values are passed on as they came, NaN (a lost
 peak) and implausible ones included: the detector checks them
@@ -87,10 +91,17 @@ class UdpSource:
     channel_names = None
     live = True
 
-    def __init__(self, host: str, port: int, n_channels: int, allow_from: list[str] | tuple[str, ...] = ()) -> None:
+    def __init__(self, host: str, port: int, n_channels: int, allow_from: list[str] | tuple[str, ...] = (), motor_values: int = 0) -> None:
         self.sock = _bind(host, port, "udp source")
         self.address: tuple[str, int] = self.sock.getsockname()[:2]
-        self._decoder = packet.PacketDecoder(n_channels)
+        # one receive buffer for both packet kinds: the longer's float64 size, and a byte more
+        buffer = bytearray(packet.HEADER_BYTES + 8 * max(n_channels, motor_values) + 1)
+        self._decoder = packet.PacketDecoder(n_channels, buffer=buffer)
+        self._motor = packet.PacketDecoder(motor_values, packet.MOTOR_MAGIC, buffer) if motor_values else None
+        self._motor_counts: Counter[str] = Counter()
+        # copied out of the shared buffer, which the next packet overwrites
+        self.motor_values = np.zeros(motor_values, dtype=np.float64)
+        self.motor_t_ns = 0
         self._allow = frozenset(allow_from)
         self._counts = [0] * len(packet.REASONS)
         self.not_allowed = 0
@@ -110,7 +121,7 @@ class UdpSource:
         c = Counter({r: n for r, n in zip(packet.REASONS[1:], self._counts[1:], strict=True) if n})
         if self.not_allowed:
             c["not_allowed"] = self.not_allowed
-        return c
+        return c + self._motor_counts
 
     def receive(self, timeout_s: float) -> int:
         sock = self.sock
@@ -125,6 +136,8 @@ class UdpSource:
         dec = self._decoder
         code = dec.decode(n)
         if code:
+            if code == packet.GARBAGE and dec.buffer[:4] == packet.MOTOR_MAGIC:
+                return self._motor_state(n)
             self._counts[code] += 1
             return 0
         seq = dec.seq
@@ -150,20 +163,45 @@ class UdpSource:
         self.received += 1
         return 1
 
+    def _motor_state(self, n: int) -> int:
+        m = self._motor
+        if m is None:
+            self._motor_counts["motor_unused"] += 1
+            return 0
+        code = m.decode(n)
+        if code:
+            self._motor_counts[f"motor_{packet.REASONS[code]}"] += 1
+            return 0
+        self.motor_values[:] = m.values
+        self.motor_t_ns = m.t_ns
+        return 2
+
     def close(self) -> None:
         self.sock.close()
 
 
 class OscSource:
-    """OSC messages ``address ,f...f`` (one float per channel) on ``host:port``.
+    """OSC messages ``address ,f...f`` (one float per channel) on ``host:port``,
+    and, for a model with actuation inputs, ``motor_address ,f...f`` (one motor
+    state, ``motor_values`` floats).
 
-    OSC carries no device time: ``t_ns`` is the host's monotonic receive time.
+    OSC carries no device time: ``t_ns`` (and ``motor_t_ns``) is the host's
+    monotonic receive time.
     """
 
     channel_names = None
     live = True
 
-    def __init__(self, host: str, port: int, n_channels: int, address: str = "/contactguard/fbg", allow_from: list[str] | tuple[str, ...] = ()) -> None:
+    def __init__(
+        self,
+        host: str,
+        port: int,
+        n_channels: int,
+        address: str = "/contactguard/fbg",
+        allow_from: list[str] | tuple[str, ...] = (),
+        motor_address: str = "/contactguard/motors",
+        motor_values: int = 0,
+    ) -> None:
         from pythonosc.osc_message import OscMessage
 
         self._parse = OscMessage
@@ -177,6 +215,10 @@ class OscSource:
         self.seq = 0
         self.received = 0
         self.drops: Counter[str] = Counter()
+        self.motor_address = motor_address
+        self.n_motor = motor_values
+        self.motor_values = np.zeros(motor_values, dtype=np.float64)
+        self.motor_t_ns = 0
 
     def receive(self, timeout_s: float) -> int:
         self.sock.settimeout(timeout_s if timeout_s > 0 else 0.0)
@@ -194,24 +236,45 @@ class OscSource:
             self.drops["garbage"] += 1
             return 0
         if msg.address != self.osc_address:
+            if msg.address == self.motor_address:
+                return self._motor_state(params)
             self.drops["wrong_address"] += 1
             return 0
         if len(params) != self.n_channels:
             self.drops["wrong_channels"] += 1
             return 0
-        v = self.values
-        for i, x in enumerate(params):
-            if type(x) is not float and type(x) is not int:
-                self.drops["bad_type"] += 1
-                return 0
-            v[i] = x
+        if not _floats_into(self.values, params):
+            self.drops["bad_type"] += 1
+            return 0
         self.t_ns = time.monotonic_ns()
         self.seq += 1
         self.received += 1
         return 1
 
+    def _motor_state(self, params: list) -> int:  # type: ignore[type-arg]
+        if not self.n_motor:
+            self.drops["motor_unused"] += 1
+            return 0
+        if len(params) != self.n_motor:
+            self.drops["motor_wrong_channels"] += 1
+            return 0
+        if not _floats_into(self.motor_values, params):
+            self.drops["motor_bad_type"] += 1
+            return 0
+        self.motor_t_ns = time.monotonic_ns()
+        return 2
+
     def close(self) -> None:
         self.sock.close()
+
+
+def _floats_into(out: np.ndarray, params: list) -> bool:  # type: ignore[type-arg]
+    """An OSC message's numbers into ``out``; False, ``out`` untouched, when one is not a number."""
+    for x in params:
+        if type(x) is not float and type(x) is not int:
+            return False
+    out[:] = params
+    return True
 
 
 def read_recording(path: str | Path, source: SourceConfig | None = None) -> Session:
@@ -268,11 +331,15 @@ def manifest_row(path: Path, source: SourceConfig) -> tuple[str, dict[str, str]]
 class ReplaySource:
     """A recorded session's FBG samples, at ``speed`` times real speed (0: as
     fast as possible), lost peaks (NaN) included, as live. Not live: the
-    recording's own time is the runner's clock."""
+    recording's own time is the runner's clock.
+
+    ``motors``: also its motor topic, each state (``receive`` returns 2)
+    before the samples at or after its time, as align's backward merge
+    pairs them (a model with actuation inputs; ``online.motors``)."""
 
     live = False
 
-    def __init__(self, session: Session, speed: float = 1.0) -> None:
+    def __init__(self, session: Session, speed: float = 1.0, motors: bool = False) -> None:
         self.channel_names = list(session.meta.channel_names)
         fbg = session.fbg
         self.session_id = session.meta.session_id
@@ -286,25 +353,40 @@ class ReplaySource:
         self.seq = 0
         self.received = 0
         self.drops: Counter[str] = Counter()
+        if motors:
+            from contactguard.online.motors import recorded_states
+
+            self._mt, self._mv = recorded_states(session, f"the recording of session {self.session_id}")
+        else:
+            self._mt, self._mv = np.zeros(0, np.int64), np.zeros((0, 0))
+        self._m = 0
+        self.motor_values = self._mv[0] if len(self._mv) else np.zeros(0)
+        self.motor_t_ns = 0
 
     def __len__(self) -> int:
         return len(self._t)
 
     def receive(self, timeout_s: float) -> int:
-        i = self._i
+        i, m = self._i, self._m
         if i >= len(self._t):
             return -1
-        if self.speed > 0:
+        motor = m < len(self._mt) and self._mt[m] <= self._t[i]
+        if self.speed > 0 and len(self._t):
             now = time.monotonic_ns()
             if self._start_ns is None:
                 self._start_ns = now
-            due = self._start_ns + int((self._t[i] - self._t[0]) / self.speed)
+            due = self._start_ns + int(((self._mt[m] if motor else self._t[i]) - self._t[0]) / self.speed)
             wait_s = (due - now) / 1e9
             if wait_s > timeout_s:
                 time.sleep(max(timeout_s, 0.0))
                 return 0
             if wait_s > 0:
                 time.sleep(wait_s)
+        if motor:
+            self._m = m + 1
+            self.motor_values = self._mv[m]
+            self.motor_t_ns = int(self._mt[m])
+            return 2
         self._i = i + 1
         self.values = self._v[i]
         self.t_ns = int(self._t[i])
