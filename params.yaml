@@ -231,6 +231,7 @@ align:
     - position
     - tension
     actuation_tolerance_s: 0.005
+    actuation_for: all
     actuation_lever_arm_mm: 2.5
   reference_window_s: 0.5
 cv:

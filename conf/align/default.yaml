@@ -34,5 +34,6 @@ features:                 # per-sample features (dataset.features); see docs/lab
   actuation: false
   actuation_signals: [position, tension]  # position, tension, bend (commanded, rad), tension_balance (diff, sum), cable_residual (the bending the cables do not explain; fitted on the offline free sweeps)
   actuation_tolerance_s: 0.005  # a sample with no motor state this close before it is dropped
+  actuation_for: all            # all (the detector and the regressors), or regressors (location and force only; the detector stays FBG-only and keeps every sample)
   actuation_lever_arm_mm: 2.5   # the cables' lever arm, for bend
 reference_window_s: 0.5   # that start: the CM straight and free (the rig moves from ~0.8 s)

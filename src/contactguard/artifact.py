@@ -74,11 +74,18 @@ class ModelMetadata:
     # regressors inside model.onnx, by output name ("location" mm, "force" N):
     # {"label", "unit", "params", "cv", "onnx_max_abs_diff", ...}; {} for none
     targets: dict[str, Any] = field(default_factory=dict)
+    # inputs only the regressors read, after feature_columns in model.onnx's
+    # input (align.features.actuation_for: regressors); [] for none, and then
+    # left out of the file, which reads as before
+    regressor_columns: list[str] = field(default_factory=list)
 
     REQUIRED = ("library", "feature_columns")
 
     def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
+        d = dataclasses.asdict(self)
+        if not self.regressor_columns:
+            del d["regressor_columns"]
+        return d
 
     @classmethod
     def from_dict(cls, data: Any, where: str) -> ModelMetadata:
@@ -201,7 +208,18 @@ class ModelArtifact:
 
     @property
     def feature_columns(self) -> list[str]:
+        """The collision classifier's input columns."""
         return [str(c) for c in self.meta.feature_columns]
+
+    @property
+    def regressor_columns(self) -> list[str]:
+        """Inputs only the location and force regressors read ([] for none)."""
+        return [str(c) for c in self.meta.regressor_columns or []]
+
+    @property
+    def input_columns(self) -> list[str]:
+        """model.onnx's input: the feature columns, then the regressors' own."""
+        return self.feature_columns + self.regressor_columns
 
     @property
     def channel_names(self) -> list[str]:
@@ -233,15 +251,18 @@ class ModelArtifact:
             self._predict = OnnxProbabilities(self.onnx_bytes, str(self.onnx_path or self.location or self.uri), self.n_threads)
         return self._predict
 
-    def probabilities(self, table: pd.DataFrame) -> np.ndarray:
-        """P(collision) per row of a table holding the model's feature columns."""
-        missing = [c for c in self.feature_columns if c not in table.columns]
+    def _inputs(self, table: pd.DataFrame) -> np.ndarray:
+        missing = [c for c in self.input_columns if c not in table.columns]
         if missing:
             raise ModelError(
                 f"{self.uri}: feature columns {missing[:3]} are not in the table; "
                 "the model and the dataset disagree, rerun 'dvc repro'"
             )
-        return self.predict(table[self.feature_columns].to_numpy(dtype=np.float32))
+        return table[self.input_columns].to_numpy(dtype=np.float32)
+
+    def probabilities(self, table: pd.DataFrame) -> np.ndarray:
+        """P(collision) per row of a table holding the model's input columns."""
+        return self.predict(self._inputs(table))
 
     @property
     def targets(self) -> list[str]:
@@ -249,13 +270,15 @@ class ModelArtifact:
         return [str(k) for k in (self.meta.targets or {})]
 
     def values(self, table: pd.DataFrame) -> dict[str, np.ndarray]:
-        """Each regressor's output (float64, (N,)) per row of a table holding the feature columns."""
+        """Each regressor's output (float64, (N,)) per row of a table holding the
+        input columns; NaN where a row lacks one of the regressors' own inputs."""
         if not self.targets:
             return {}
-        x = table[self.feature_columns].to_numpy(dtype=np.float32)
+        x = self._inputs(table)
         sess = session(self.onnx_bytes, self.n_threads, str(self.onnx_path or self.location or self.uri))
         out = sess.run(self.targets, {sess.get_inputs()[0].name: np.ascontiguousarray(x)})
-        return {name: np.asarray(v, dtype=np.float64).reshape(len(x), -1)[:, 0] for name, v in zip(self.targets, out, strict=True)}
+        lacking = ~np.isfinite(x[:, len(self.feature_columns) :]).all(axis=1)
+        return {name: np.where(lacking, np.nan, np.asarray(v, dtype=np.float64).reshape(len(x), -1)[:, 0]) for name, v in zip(self.targets, out, strict=True)}
 
     @property
     def name(self) -> str:
@@ -297,6 +320,8 @@ def check_dataset(model: ModelArtifact, spec: dict[str, Any], where: str) -> Non
         else:
             diff = next(i for i, (a, b) in enumerate(zip(m_f, d_f, strict=True)) if a != b)
             why = f"feature column {diff} is {m_f[diff]!r} in the model, {d_f[diff]!r} in the dataset"
+    elif model.regressor_columns and model.regressor_columns != [str(c) for c in spec.get("regressor_columns") or []]:
+        why = f"the regressors' own inputs differ ({len(model.regressor_columns)} in the model, {len(spec.get('regressor_columns') or [])} in the dataset)"
     elif "features" in spec and not _same(model.features, spec["features"]):
         keys = sorted(
             k for k in set(model.features or {}) | set(spec["features"] or {})
@@ -361,9 +386,9 @@ def _verify(data: bytes, recorded: str, what: str, where: str, error: type[Excep
 
 def _check_features(artifact: ModelArtifact) -> ModelArtifact:
     n = artifact.predict.n_features
-    if isinstance(n, int) and n != len(artifact.feature_columns):
+    if isinstance(n, int) and n != len(artifact.input_columns):
         raise ModelError(
-            f"{artifact.onnx_path or artifact.uri}: takes {n} features but metadata.json lists {len(artifact.feature_columns)}; {RETRAIN}"
+            f"{artifact.onnx_path or artifact.uri}: takes {n} features but metadata.json lists {len(artifact.input_columns)}; {RETRAIN}"
         )
     return artifact
 

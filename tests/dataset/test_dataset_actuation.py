@@ -160,3 +160,24 @@ def test_one_motor_message_maps_to_the_columns_align_merges_from_the_table() -> 
     got = table[state_columns(names)].to_numpy() @ actuation_map(spec, names, "test").T
     assert got.shape == expected.shape == (50, 3 + 3 + 1 + 2 + 3)
     np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-15)
+
+
+def test_inputs_for_the_regressors_only_keep_every_sample_and_leave_the_detectors_columns_alone(data, params) -> None:  # type: ignore[no-untyped-def]
+    s, labels, motors = data
+    sessions = s.sessions.assign(placement_id="free0")
+    both, _, both_meta, _ = build_dataset(sessions, s.fbg, labels, s.ground_truth, _cfg(params, actuation_signals=["cable_residual"]), motors=motors, progress=False)
+    cfg = _cfg(params, actuation_signals=["cable_residual"], actuation_for="regressors")
+    offline, _, meta, report = build_dataset(sessions, s.fbg, labels, s.ground_truth, cfg, motors=motors, progress=False)
+    plain, _, plain_meta, _ = build_dataset(sessions, s.fbg, labels, s.ground_truth, _cfg(params, actuation=False), progress=False)
+    # the detector's columns and rows are the FBG-only dataset's: no sample dropped for want of a motor state
+    assert meta["feature_columns"] == plain_meta["feature_columns"]
+    assert meta["regressor_columns"] == cable_residual_names(meta["channel_names"]) and "regressor_columns" not in plain_meta
+    np.testing.assert_array_equal(offline["t_ns"].to_numpy(), plain["t_ns"].to_numpy())
+    np.testing.assert_array_equal(offline[meta["feature_columns"]].to_numpy(), plain[plain_meta["feature_columns"]].to_numpy())
+    # the samples with a motor state get the residuals the detector-and-regressor dataset gives them; the others NaN, counted
+    res = meta["regressor_columns"]
+    has = offline["t_ns"].isin(both["t_ns"]).to_numpy()
+    assert 0 < (~has).sum() == report["actuation"]["missing_samples"] and report["actuation"]["dropped_samples"] == 0
+    assert np.isnan(offline.loc[~has, res].to_numpy()).all()
+    np.testing.assert_allclose(offline.loc[has, res].to_numpy(), both[res].to_numpy(), rtol=0, atol=1e-9)
+    assert meta["features"]["actuation_for"] == "regressors" and "actuation_for" not in both_meta["features"]

@@ -47,12 +47,11 @@ def _load(cfg: Any, tracking_uri: str | None, live: bool = True) -> tuple[Any, A
     from contactguard.online.model import check_features
 
     model = check_features(artifact.load(cfg.model_uri, tracking_uri))
-    if live:
-        require_stream_inputs(model, cfg.stream.kind)
+    stream_notes = require_stream_inputs(model, cfg.stream.kind) if live else []
     source = _source()
     # lost peaks are held online as ingest held them for training
     detector, notes = build_detector(model, cfg, *([source.fill_nan_max_samples] if source is not None else []))
-    return model, detector, notes
+    return model, detector, [*notes, *stream_notes]
 
 
 # exit statuses of `contactguard run` stopped by a signal (docs/online.md)
@@ -142,9 +141,9 @@ def register(app: typer.Typer) -> None:
                 raise ContactguardError("runner.stream.kind=replay needs a session: give --replay PATH")
             session = read_recording(stream.replay_path, _source())
             check_layout(mdl, session.meta.channel_names, f"recording {stream.replay_path}", RECORDING_LAYOUT_FIX)
-            if detector.needs_motors:
+            if detector.takes_motors:
                 detector.attach_motors(list(session.meta.motor_names), f"model {mdl.uri}, recording {stream.replay_path}")
-            src: Any = ReplaySource(session, stream.replay_speed, motors=detector.needs_motors)
+            src: Any = ReplaySource(session, stream.replay_speed, motors=detector.takes_motors)
             where = f"session {stream.replay_path} at {stream.replay_speed:g}x"
         elif stream.kind == "lsl":
             src = LslSource(stream.lsl_name, len(stream.channel_names))
@@ -153,7 +152,7 @@ def register(app: typer.Typer) -> None:
         else:
             check_layout(mdl, stream.channel_names, "runner.stream.channel_names")
             n_motor = 0
-            if detector.needs_motors:
+            if detector.takes_motors:
                 n_motor = len(detector.attach_motors(stream.motor_names, f"model {mdl.uri}, runner.stream.motor_names").state_names)
             cls = UdpSource if stream.kind == "udp" else OscSource
             kwargs: dict[str, Any] = {"address": stream.osc_address, "motor_address": stream.osc_motor_address} if stream.kind == "osc" else {}

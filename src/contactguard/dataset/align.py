@@ -194,8 +194,17 @@ def add_features(result: SessionAlignment, spec: FeatureSpec, channel_names: lis
 def add_actuation(result: SessionAlignment, motors: pd.DataFrame | None, spec: FeatureSpec, motor_names: list[str], session_id: str) -> SessionAlignment:
     """The session's samples that have a motor state within ``spec.actuation_tolerance_s``,
     with its actuation columns after the id columns; the others are dropped and
-    counted in the report (``actuation_dropped_samples``)."""
+    counted in the report (``actuation_dropped_samples``). With the inputs for
+    the regressors only (``spec.regressor_actuation``), every sample stays (the
+    detector reads FBG only): those without a motor state get NaN there,
+    counted as ``actuation_missing_samples``."""
     block, has = merge_actuation(result.table["t_ns"].to_numpy(np.int64), motors, spec, motor_names, session_id)
+    if spec.regressor_actuation:
+        full = pd.DataFrame(np.nan, index=result.table.index, columns=block.columns)
+        full.loc[has] = block.to_numpy()
+        table = pd.concat([result.table.iloc[:, : len(ID_COLUMNS)], full, result.table.iloc[:, len(ID_COLUMNS) :]], axis=1)
+        report = {**result.report, "actuation_missing_samples": int((~has).sum())}
+        return SessionAlignment(table, report, result.wavelength_nm, result.session_t_ns, result.session_wavelength_nm, result.rows)
     table = result.table[has].reset_index(drop=True)
     at = len(ID_COLUMNS)
     table = pd.concat([table.iloc[:, :at], block, table.iloc[:, at:]], axis=1)
@@ -352,6 +361,8 @@ def build_dataset(
     if spec.cable_residual:
         spec, cable = _fit_cable_model(spec, results, channel_names)
     names = feature_names(spec, channel_names) + actuation_names(spec, motor_names, channel_names)
+    # the inputs for the location and force regressors only: after the detector's, never the detector's
+    n_detector = len(feature_names(spec, channel_names)) if spec.regressor_actuation else len(names)
     tables = [add_cable_residuals(add_features(r, spec, channel_names), spec, channel_names).table for r, _, _ in results.values()]
     columns = [*ID_COLUMNS, *names, "label", "gt_contact", *TARGET_COLUMNS]
     data = pd.concat(tables, ignore_index=True) if tables else pd.DataFrame(columns=columns)
@@ -361,10 +372,11 @@ def build_dataset(
     if offline.empty:
         raise DatasetError("align: no offline sample has a camera label; check the label stage's report and align.tolerance_s")
     meta = {
-        "feature_columns": names,
+        "feature_columns": names[:n_detector],
+        **({"regressor_columns": names[n_detector:]} if n_detector < len(names) else {}),
         "channel_names": channel_names,
         # cable_model only where fitted: a dataset without it reads as before
-        "features": spec.model_dump(mode="json", exclude={"cable_model"} if spec.cable_model is None else None),
+        "features": spec.dump(),
         "label": "label",
         "group": "placement_id",
         # regression targets (NaN where not labelled): the vision contact location,
@@ -377,9 +389,11 @@ def build_dataset(
     if actuation:
         summary["actuation"] = {
             "signals": list(spec.actuation_signals),
+            "for": spec.actuation_for,
             "motor_names": motor_names,
             "tolerance_s": spec.actuation_tolerance_s,
             "dropped_samples": sum(r.get("actuation_dropped_samples", 0) for r in per_session.values()),
+            **({"missing_samples": sum(r.get("actuation_missing_samples", 0) for r in per_session.values())} if spec.regressor_actuation else {}),
             **({"cable_model": cable} if cable else {}),
         }
     return offline, unseen, meta, summary

@@ -4,7 +4,7 @@ features (config group ``align``)."""
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import Field, model_validator
 
@@ -102,6 +102,11 @@ class FeatureSpec(Section):
     # residuals' profile and norm, as the shape features)
     actuation_signals: tuple[Literal["position", "tension", "bend", "tension_balance", "cable_residual"], ...] = ("position", "tension")
     actuation_tolerance_s: float = Field(default=0.005, gt=0)
+    # who reads the actuation inputs: "all" (the detector and the location and
+    # force regressors; a sample without a motor state is dropped), or
+    # "regressors" (only they: the detector stays FBG-only and keeps every
+    # sample; a sample without a motor state gets no location or force)
+    actuation_for: Literal["all", "regressors"] = "all"
     # the cables' lever arm about the CM's axis, for "bend" (the rig's sim.cables.lever_arm_mm)
     actuation_lever_arm_mm: float = Field(default=2.5, gt=0)
     # "cable_residual"'s map, fitted by align (never given by hand): one row per
@@ -126,6 +131,23 @@ class FeatureSpec(Section):
         if t.enabled and not getattr(self, t.of):
             raise ValueError(f"temporal.of is {t.of!r} but {t.of} is false; set {t.of}: true or choose the other base")
         return self
+
+    @property
+    def detector_actuation(self) -> bool:
+        """Whether the collision detector itself reads the actuation inputs."""
+        return self.actuation and self.actuation_for == "all"
+
+    @property
+    def regressor_actuation(self) -> bool:
+        """Whether only the location and force regressors read them (the detector FBG-only)."""
+        return self.actuation and self.actuation_for == "regressors"
+
+    def dump(self) -> dict[str, Any]:
+        """The spec as dataset.json and the models' metadata store it: fields
+        that are unset or at the value every earlier spec had (cable_model
+        None, actuation_for "all") left out, so such a spec reads as before."""
+        exclude = {k for k, unset in (("cable_model", self.cable_model is None), ("actuation_for", self.actuation_for == "all")) if unset}
+        return self.model_dump(mode="json", exclude=exclude or None)
 
     @property
     def cable_residual(self) -> bool:

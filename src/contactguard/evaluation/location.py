@@ -94,17 +94,22 @@ def evaluate_targets(table: pd.DataFrame, values: dict[str, np.ndarray], cfg: Ev
     """The ``location`` block of reports/metrics.json for one model.
 
     ``table``: the unseen samples sorted by session and time; ``values``: the
-    model's outputs per row (``location`` mm, ``force`` N; those it has)."""
+    model's outputs per row (``location`` mm, ``force`` N; those it has; NaN
+    where the regressors lacked an input of their own, such as the motor
+    state: those rows are left out and counted, ``samples_without_estimate``)."""
     lc = cfg.location
     out: dict[str, Any] = {"cm_length_mm": lc.cm_length_mm}
     sid = table["session_id"].astype(str).to_numpy()
+    missing = int(sum((~np.isfinite(v)).sum() for v in values.values()))
+    if missing:
+        out["samples_without_estimate"] = missing
     if "location" in values:
         s = values["location"]
         for ref, column, contact in (("ground_truth", "gt_s_mm", table["gt_contact"].to_numpy() == 1), ("vision", "label_s_mm", table["label"].to_numpy() == 1)):
             if column not in table.columns:
                 continue
             truth = table[column].to_numpy(np.float64)
-            inside = contact & np.isfinite(truth)
+            inside = contact & np.isfinite(truth) & np.isfinite(s)
             if not inside.any():
                 continue
             rows = np.nonzero(inside)[0]
@@ -112,7 +117,7 @@ def evaluate_targets(table: pd.DataFrame, values: dict[str, np.ndarray], cfg: Ev
             out[ref] = _by_kind(table, s[rows] - truth[rows], rows, ev, cfg.intervals, "mm", lc.cm_length_mm)
     if "force" in values and "gt_force_n" in table.columns:
         f_true = table["gt_force_n"].to_numpy(np.float64)
-        inside = (table["gt_contact"].to_numpy() == 1) & np.isfinite(f_true) & (f_true > lc.force_min_n)
+        inside = (table["gt_contact"].to_numpy() == 1) & np.isfinite(f_true) & (f_true > lc.force_min_n) & np.isfinite(values["force"])
         if inside.any():
             rows = np.nonzero(inside)[0]
             ev = _events(sid, inside)[rows]
@@ -130,7 +135,7 @@ def evaluate_targets(table: pd.DataFrame, values: dict[str, np.ndarray], cfg: Ev
 def error_by_arc_length(table: pd.DataFrame, s_mm: np.ndarray, bin_mm: float, cm_length_mm: float) -> list[dict[str, float]]:
     """|location error| against the true arc length, in bins of ``bin_mm``, on true contacts."""
     truth = table["gt_s_mm"].to_numpy(np.float64) if "gt_s_mm" in table.columns else np.full(len(table), np.nan)
-    inside = (table["gt_contact"].to_numpy() == 1) & np.isfinite(truth)
+    inside = (table["gt_contact"].to_numpy() == 1) & np.isfinite(truth) & np.isfinite(s_mm)
     err = np.abs(s_mm[inside] - truth[inside])
     s = truth[inside]
     edges = np.arange(0.0, cm_length_mm + bin_mm, bin_mm)

@@ -180,13 +180,24 @@ def check_parity(library: str, target: str, native: np.ndarray, onnx: np.ndarray
 def merge_outputs(classifier: Any, regressors: dict[str, Any]) -> Any:
     """The classifier's ONNX graph with each regressor's graph added beside it:
     the same "input", one more output per regressor (its name). Names inside
-    a regressor's graph get its output name as prefix."""
+    a regressor's graph get its output name as prefix.
+
+    A regressor may read inputs after the classifier's (its first F columns
+    are the classifier's: ``align.features.actuation_for: regressors``): the
+    graph input is then as wide as the widest, and the classifier's tree
+    ensemble, which reads its columns by index, gives the same probabilities."""
     import onnx
 
     merged = onnx.ModelProto()
     merged.CopyFrom(classifier)
     g = merged.graph
     graph_input = g.input[0].name  # "input" as the learners export it
+    width = g.input[0].type.tensor_type.shape.dim[1]
+    for reg in regressors.values():
+        w = reg.graph.input[0].type.tensor_type.shape.dim[1].dim_value
+        if w < width.dim_value:
+            raise ModelError(f"a regressor reads {w} inputs but its classifier {width.dim_value}; the regressors' inputs start with the classifier's")
+        width.dim_value = max(width.dim_value, w)
     opsets = {o.domain: o.version for o in merged.opset_import}
     for out_name, reg in regressors.items():
         rg = reg.graph

@@ -92,8 +92,9 @@ class Detector:
         self._n_fbg = n_fbg
         self._n_sample = len(sample_feature_names(spec, model.channel_names))
         # float64 here (the predictor's input may be float32): the row align
-        # computes, the FBG features first, then any actuation inputs
-        self._row = np.zeros(len(model.feature_columns) if spec.actuation else n_fbg)
+        # computes, the FBG features first, then any actuation inputs (the
+        # detector's, or with actuation_for regressors only the regressors')
+        self._row = np.zeros(len(model.input_columns) if spec.actuation else n_fbg)
         self._sample = self._row[: self._n_sample]
         self._transform = make_row_transform(spec, model.channel_names, self._sample)
         self._x = predictor.x
@@ -107,8 +108,12 @@ class Detector:
             base = self._sample[temporal_base(spec, model.channel_names)]
             self._window = TemporalWindow(base.size, spec.temporal.lags_ns, spec.temporal.max_gap_ns, self._row[self._n_sample : n_fbg])
             self._base = base
-        # a model with actuation inputs: the motor state (attach_motors), none until attached
-        self.needs_motors = bool(spec.actuation)
+        # a model with actuation inputs: the motor state (attach_motors), none until attached.
+        # needs_motors: the detector reads it (no probability without it);
+        # location_needs_motors: only the regressors do (no location or force without it)
+        self.needs_motors = spec.detector_actuation
+        self.location_needs_motors = spec.regressor_actuation
+        self.takes_motors = bool(spec.actuation)
         self.motors: MotorInput | None = None
         self._features = self._row.view()
         self._features.flags.writeable = False
@@ -134,7 +139,7 @@ class Detector:
         """The motor input for a stream whose motors are ``motor_names`` (a
         model with actuation inputs; :class:`~contactguard.online.motors.MotorInput`):
         push each motor state to it in time order, before the samples it precedes."""
-        self.motors = MotorInput(self._spec, motor_names, self.model.channel_names, self.model.feature_columns[self._n_fbg :], where)
+        self.motors = MotorInput(self._spec, motor_names, self.model.channel_names, self.model.input_columns[self._n_fbg :], where)
         return self.motors
 
     def _actuation(self, values: np.ndarray, t_ns: int) -> bool:
@@ -153,9 +158,10 @@ class Detector:
         """The model carries a location regressor (the runner sends /location)."""
         return self._location is not None
 
-    def _where(self) -> None:
-        # (after the predictor's input holds this sample's features)
-        if self.state:
+    def _where(self, values: np.ndarray, t_ns: int) -> None:
+        # (after the predictor's input holds this sample's features; the
+        # regressors' own inputs, where they have them, are filled here)
+        if self.state and (not self.location_needs_motors or self._actuation(values, t_ns)):
             if self._location is not None:
                 self.location = self._location()
             if self._force is not None:
@@ -187,7 +193,8 @@ class Detector:
         clock), or on ``t_ns`` when None (a recording, as evaluation). While
         the state is collision, :attr:`location` (mm from the base) and
         :attr:`force` (N) hold the model's regressors' values (NaN otherwise,
-        or without such a regressor)."""
+        without such a regressor, or when regressors that read the motor
+        state have none for this sample)."""
         if self._update is not None:
             self._update(values, t_ns)  # features, window and the predictor's input
             if self.needs_motors and not self._actuation(values, t_ns):
@@ -195,7 +202,7 @@ class Detector:
             p = self._predict()
             self.state = self._hyst.step(p, t_ns if clock_ns is None else clock_ns)
             if self._location is not None:
-                self._where()
+                self._where(values, t_ns)
             return p
         self._transform(values)
         if self._window is not None:
@@ -206,7 +213,7 @@ class Detector:
         p = self._predict()
         self.state = self._hyst.step(p, t_ns if clock_ns is None else clock_ns)
         if self._location is not None:
-            self._where()
+            self._where(values, t_ns)
         return p
 
     def _unscored(self, t_ns: int, clock_ns: int | None) -> float:
@@ -252,7 +259,7 @@ def build_detector(model: ModelArtifact, cfg: RunnerConfig, fill_nan_max_samples
     where = model.name
     range_nm = plausible_range(model.meta.wavelength_range_nm, model.channel_names, cfg.plausibility.margin_nm, where)
     guard = SampleGuard(len(model.channel_names), range_nm, fill_nan_max_samples)
-    selection = select_predictor(model.onnx_bytes, len(model.feature_columns), cfg.predictor)
+    selection = select_predictor(model.onnx_bytes, len(model.input_columns), cfg.predictor)
     thresholds, whose = resolve_thresholds(model, cfg.thresholds)
     notes = [*selection.notes, f"thresholds on={thresholds.on} off={thresholds.off} min_hold_s={thresholds.min_hold_s} ({whose})"]
     if range_nm is None:
@@ -488,7 +495,8 @@ class Runner:
                         state = s
                         send_state(s)
                         stats.state_changes += 1
-                    if s and send_loc is not None:
+                    if s and send_loc is not None and det.location == det.location:
+                        # (NaN: regressors that read the motor state had none for this sample)
                         send_loc(det.location)
                         if send_force is not None:
                             send_force(det.force)
@@ -540,7 +548,7 @@ def replay_trace(detector: Detector, session: Any) -> Any:
     detector.reset()
     # a model with actuation inputs: the recording's motor topic, each state before the samples it precedes
     motors = None
-    if detector.needs_motors:
+    if detector.takes_motors:
         where = f"model {detector.model.uri}, recording of session {session.meta.session_id}"
         motors = detector.attach_motors(list(session.meta.motor_names), where)
     src = ReplaySource(session, speed=0, motors=motors is not None)
@@ -553,7 +561,7 @@ def replay_trace(detector: Detector, session: Any) -> Any:
             motors.push(src.motor_t_ns, src.motor_values)  # type: ignore[union-attr]
         elif r and detector.admit(src.values, src.t_ns, src.t_ns) <= 0:
             prob = detector.step(detector.sample, src.t_ns)
-            if motors is not None and prob != prob:
+            if detector.needs_motors and prob != prob:
                 continue  # no motor state for it: not a valid sample (past the timeout the sound says lost, never safe)
             p.append(prob)
             t.append(src.t_ns)

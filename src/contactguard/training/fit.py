@@ -89,13 +89,16 @@ def fit_model(params: StageParams, library: str, data: OfflineData, report: dict
     fitted = fit_targets(library, data, params.model.regression, params.seed, params.model.n_threads, workers=params.tune.local_workers)
     if fitted:
         onnx_model = merge_outputs(onnx_model, {f.name: f.onnx for f in fitted})
-        # the merged graph computes the same probabilities and values
-        check_parity(library, native_p, onnx_proba(onnx_model, data.X))
+        # the merged graph computes the same probabilities and values (on the
+        # regressors' wider input where they read inputs of their own)
+        check_parity(library, native_p, onnx_proba(onnx_model, data.X_targets))
 
     select_by = report.get("select_by", params.cv.select_by)
     metadata = ModelMetadata(
         library=library,
         feature_columns=data.feature_columns,
+        # the regressors' own inputs, after the classifier's in model.onnx's input ([] for none)
+        regressor_columns=data.regressor_columns if fitted else [],
         channel_names=list(data.spec.get("channel_names", [])),
         features=data.spec.get("features"),
         params=knobs.to_dict(),
@@ -183,7 +186,8 @@ def train(params: StageParams, library: str, data: OfflineData, log_mlflow: bool
         # version's source run is this training run (tracking.registry.register_trained)
         from contactguard import artifact
 
-        artifact.log_onnx_model(artifact.load(target, n_threads=params.model.n_threads), data.X[:5])
+        loaded = artifact.load(target, n_threads=params.model.n_threads)
+        artifact.log_onnx_model(loaded, (data.X_targets if loaded.regressor_columns else data.X)[:5])
         for name in (METADATA_FILE, metadata["native_file"], ONNX_FILE):
             mlflow.log_artifact(str(target / name), artifact_path="model_dir")
     return metadata

@@ -46,11 +46,13 @@ def error_stats(err: np.ndarray) -> dict[str, float | int | None]:
 
 
 def target_rows(data: OfflineData, column: str) -> np.ndarray:
-    """Rows the camera calls a contact whose ``column`` is labelled (finite)."""
+    """Rows the camera calls a contact whose ``column`` is labelled (finite),
+    with every regressor input present (a sample without a motor state has none)."""
     if not data.targets or column not in data.targets:
         return np.empty(0, np.int64)
     y = data.targets[column]
-    return np.nonzero((data.y == 1) & np.isfinite(y))[0]
+    inputs = np.isfinite(data.X_regressor).all(axis=1) if data.X_regressor is not None else True
+    return np.nonzero((data.y == 1) & np.isfinite(y) & inputs)[0]
 
 
 def grid(cfg: RegressionConfig) -> list[Knobs]:
@@ -79,7 +81,7 @@ def fit_target(library: str, name: str, data: OfflineData, cfg: RegressionConfig
     rows = target_rows(data, column)
     if rows.size < 10 or len(np.unique(data.groups[rows])) < 2:
         return None
-    X, y, groups = data.X[rows], data.targets[column][rows], data.groups[rows]  # type: ignore[index]
+    X, y, groups = data.X_targets[rows], data.targets[column][rows], data.groups[rows]  # type: ignore[index]
     sub = sample_rows(len(y), cfg.max_rows, seed)
     search = []
     t0 = time.perf_counter()
@@ -102,6 +104,7 @@ def fit_target(library: str, name: str, data: OfflineData, cfg: RegressionConfig
         "trained_on": "offline samples the camera labels a contact, with a finite label",
         "n_train": int(len(fit_rows)),
         "n_contact_rows": int(len(y)),
+        "inputs": int(X.shape[1]),
         "params": best["params"],
         "native_params": reg.native_params(X.shape[1]),
         "onnx_max_abs_diff": max_diff,

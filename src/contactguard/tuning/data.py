@@ -7,6 +7,7 @@ clocks (``t_ns``) can never become features.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -41,10 +42,24 @@ class OfflineData:
     gt_contact: np.ndarray | None = None
     # regression targets per row (TARGET_COLUMNS the table has; NaN where not labelled)
     targets: dict[str, np.ndarray] | None = None
+    # the location and force regressors' inputs, float32 (n, F + E): the
+    # feature columns then dataset.json's regressor_columns (inputs only they
+    # read, NaN where a sample has none); None: they read X
+    X_regressor: np.ndarray | None = None
 
     @property
     def feature_columns(self) -> list[str]:
         return list(self.spec["feature_columns"])
+
+    @property
+    def regressor_columns(self) -> list[str]:
+        """The inputs after the feature columns that only the regressors read (none: [])."""
+        return list(self.spec.get("regressor_columns") or [])
+
+    @property
+    def X_targets(self) -> np.ndarray:
+        """The regressors' input matrix: :attr:`X_regressor`, else :attr:`X`."""
+        return self.X if self.X_regressor is None else self.X_regressor
 
     def subset(self, rows: np.ndarray) -> OfflineData:
         return OfflineData(
@@ -53,6 +68,7 @@ class OfflineData:
             None if self.t_ns is None else self.t_ns[rows],
             None if self.gt_contact is None else self.gt_contact[rows],
             None if self.targets is None else {k: v[rows] for k, v in self.targets.items()},
+            None if self.X_regressor is None else self.X_regressor[rows],
         )
 
 
@@ -62,7 +78,7 @@ def read_spec(path: str | Path) -> dict[str, Any]:
     features = spec.get("feature_columns")
     if not isinstance(features, list) or not features:
         raise DatasetError(f"{p}: expected a non-empty list 'feature_columns'")
-    forbidden = sorted(set(features) & set(NEVER_FEATURES))
+    forbidden = sorted((set(features) | set(spec.get("regressor_columns") or [])) & set(NEVER_FEATURES))
     if forbidden:
         raise DatasetError(f"{p}: feature_columns include {forbidden}, which must never be features")
     return spec  # type: ignore[no-any-return]
@@ -70,9 +86,10 @@ def read_spec(path: str | Path) -> dict[str, Any]:
 
 def from_frame(df: pd.DataFrame, spec: dict[str, Any], source: str = "offline", data_hash: str = "") -> OfflineData:
     features = list(spec["feature_columns"])
+    extra = list(spec.get("regressor_columns") or [])
     label = spec.get("label", "label")
     group = spec.get("group", "placement_id")
-    missing = [c for c in [*features, label, group] if c not in df.columns]
+    missing = [c for c in [*features, *extra, label, group] if c not in df.columns]
     if missing:
         raise DatasetError(f"{source}: missing columns {missing}; rebuild the dataset ('dvc repro align')")
     if df.empty:
@@ -92,6 +109,7 @@ def from_frame(df: pd.DataFrame, spec: dict[str, Any], source: str = "offline", 
         df["t_ns"].to_numpy(dtype=np.int64) if timed else None,
         df["gt_contact"].to_numpy(dtype=np.int8) if "gt_contact" in df.columns else None,
         {c: df[c].to_numpy(dtype=np.float64) for c in TARGET_COLUMNS if c in df.columns},
+        np.ascontiguousarray(np.hstack([X, df[extra].to_numpy(dtype=np.float32)])) if extra else None,
     )
 
 
@@ -102,7 +120,7 @@ def load_offline(parquet: str | Path, spec_path: str | Path | None = None) -> Of
     spec = read_spec(spec_path or p.parent / DATASET_JSON)
     df = pd.read_parquet(p)
     data = from_frame(df, spec, str(p), file_sha256(p))
-    return OfflineData(data.X, data.y, data.groups, spec, data.data_hash, p, data.sessions, data.t_ns, data.gt_contact, data.targets)
+    return dataclasses.replace(data, path=p)
 
 
 def sample_rows(n_rows: int, max_rows: int | None, seed: int) -> np.ndarray:
