@@ -142,6 +142,7 @@ stages:
       - src/contactguard/learners/onnx_export.py
       - src/contactguard/online/config.py
       - src/contactguard/recordings/config.py
+      - src/contactguard/recordings/session.py
       - src/contactguard/recordings/sessions_table.py
       - src/contactguard/rig/config.py
       - src/contactguard/stages/align.py

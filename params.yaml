@@ -226,12 +226,11 @@ align:
       - 250
       of: shape
       max_gap_ms: null
-    actuation: false
+    actuation: true
     actuation_signals:
-    - position
-    - tension
+    - cable_residual
     actuation_tolerance_s: 0.005
-    actuation_for: all
+    actuation_for: regressors
     actuation_lever_arm_mm: 2.5
   reference_window_s: 0.5
 cv:

@@ -181,6 +181,7 @@ def _cpu_split() -> tuple[set[int] | None, set[int] | None]:
 
 def _sender(
     port: int, rate_hz: float, duration_s: float, malformed: float, values: np.ndarray, ready: Any, result: Any, cpus: set[int] | None = None,
+    motor_states: np.ndarray | None = None,
 ) -> None:
     from contactguard.online import packet
 
@@ -216,7 +217,11 @@ def _sender(
                 tx.sendto(last, dest)
                 duplicates += 1
             continue
-        last = packet.encode(i, time.monotonic_ns(), values[i % len(values)])
+        t_ns = time.monotonic_ns()
+        if motor_states is not None:
+            # the rig's motor state for this sample (as recorded beside it), just before it
+            tx.sendto(packet.encode(i, t_ns, motor_states[i % len(motor_states)], float64=True, magic=packet.MOTOR_MAGIC), dest)
+        last = packet.encode(i, t_ns, values[i % len(values)])
         tx.sendto(last, dest)
         good += 1
     tx.close()
@@ -372,10 +377,12 @@ def _parts(parts: dict[str, list[int]], states: np.ndarray | None = None) -> dic
 
 def stream(
     model: Any, values: np.ndarray, rate_hz: float, duration_s: float, malformed: float, kernel: bool | None = None, split: bool = False,
-    busy_poll_s: float = 0.0, pin: bool = True,
+    busy_poll_s: float = 0.0, pin: bool = True, motor_states: np.ndarray | None = None,
 ) -> dict[str, Any]:
     """Stream ``values`` ((n, C) nm, cycled) at ``rate_hz`` from a sender
-    process through a runner with ``model`` (a ModelArtifact) to a receiver process."""
+    process through a runner with ``model`` (a ModelArtifact) to a receiver
+    process; ``motor_states`` (n, 2M), for a model that reads the motor state:
+    one motor packet before each sample."""
     from contactguard.online.config import RunnerConfig
     from contactguard.online.osc import OscOut
     from contactguard.online.runner import Detector, Runner, build_detector
@@ -394,8 +401,11 @@ def stream(
     rec = ctx.Process(target=_receiver, args=(port_q, n + 10, cfg.osc.prefix, done, results, others))
     rec.start()
     osc_port = port_q.get(timeout=30)
-    src = UdpSource("127.0.0.1", 0, len(channels))
-    snd = ctx.Process(target=_sender, args=(src.address[1], rate_hz, duration_s, malformed, values, ready, results, others))
+    n_motor = 0
+    if detector.takes_motors and motor_states is not None:
+        n_motor = len(detector.attach_motors(cfg.stream.motor_names, "the benchmark's stream").state_names)
+    src = UdpSource("127.0.0.1", 0, len(channels), motor_values=n_motor)
+    snd = ctx.Process(target=_sender, args=(src.address[1], rate_hz, duration_s, malformed, values, ready, results, others, motor_states if n_motor else None))
     snd.start()
     before = os.sched_getaffinity(0) if own else None
     _pin(own)
@@ -449,6 +459,7 @@ def stream(
         "reordered_dropped": stats.reordered_dropped,
         "clock_jumps": stats.clock_jumps,
         "seq_missing": stats.seq_missing,
+        **({"motor_states": stats.motor_states, "motor_missing": stats.motor_missing} if n_motor else {}),
         "osc_probabilities_received": rec_res["probabilities_received"],
         "latency_ms": {
             "p50": round(float(np.percentile(lat_ms, 50)), 4),
@@ -470,12 +481,14 @@ def stream(
     }
 
 
-def pipeline_model(choice: str) -> tuple[Path, Any, np.ndarray, str] | None:
+def pipeline_model(choice: str) -> tuple[Path, Any, np.ndarray, str, np.ndarray | None] | None:
     """The model folder ``choice`` (auto: the winner the pipeline chose, when it
-    has run) and the unseen sessions' FBG samples (data/interim) to stream through it."""
+    has run) and the unseen sessions' FBG samples (data/interim) to stream
+    through it, with their motor states where the model reads them (else None)."""
     import pandas as pd
 
     from contactguard import artifact
+    from contactguard.dataset.features import as_spec
     from contactguard.io import read_json
 
     if choice == "none":
@@ -498,7 +511,19 @@ def pipeline_model(choice: str) -> tuple[Path, Any, np.ndarray, str] | None:
     fbg = fbg[fbg["session_id"].isin(unseen)]
     values = np.ascontiguousarray(fbg[model.channel_names].to_numpy(np.float64))
     what = f"the unseen sessions' FBG samples ({len(unseen)} sessions, {len(values)} samples at 100 Hz, in order), sent at the stream's rate"
-    return folder, model, values, what
+    states = None
+    if as_spec(model.features).actuation:
+        from contactguard.dataset.actuation import motor_names_of, state_columns
+
+        motors = pd.read_parquet(paths.MOTORS)
+        # each sample's latest motor state (the simulator records one per sample)
+        merged = pd.merge_asof(
+            fbg[["session_id", "t_ns"]].reset_index(drop=True).reset_index().sort_values("t_ns"),
+            motors.sort_values("t_ns"), on="t_ns", by="session_id", direction="backward",
+        ).sort_values("index")
+        states = np.ascontiguousarray(merged[state_columns(motor_names_of(motors))].to_numpy(np.float64))
+        what += ", each after its motor state"
+    return folder, model, values, what, states
 
 
 def _describe(model: Any) -> dict[str, Any]:
@@ -573,8 +598,8 @@ def main(argv: list[str]) -> int:
                 extra[f"stream_parts_timed{suffix}"] = {"busy_poll_s": busy, **{k: split[k] for k in keys}}
                 print(f"parts inside the loop{suffix}", extra[f"stream_parts_timed{suffix}"], flush=True)
                 if pipeline is not None:
-                    folder, model_p, values_p, what = pipeline
-                    run = stream(model_p, values_p, args.rate, args.duration, args.malformed, split=True, busy_poll_s=busy)
+                    folder, model_p, values_p, what, states_p = pipeline
+                    run = stream(model_p, values_p, args.rate, args.duration, args.malformed, split=True, busy_poll_s=busy, motor_states=states_p)
                     extra[f"pipeline_model_stream{suffix}"] = {
                         "model": str(folder), "recording": what, **_describe(model_p), "busy_poll_s": busy,
                         **{k: run[k] for k in (*keys, "predictor", "notes")},

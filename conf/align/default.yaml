@@ -28,12 +28,15 @@ features:                 # per-sample features (dataset.features); see docs/lab
     lags_ms: [20, 50, 100, 250]   # x(t) - x(latest sample at or before t - lag); empty: off (docs/labels.md: chosen by grouped CV and out-of-fold events)
     of: shape             # the base features: shape (needs shape: true) or bending (needs bending: true)
     max_gap_ms: null      # a longer gap restarts the window; null: twice the largest lag
-  # actuation inputs (docs/labels.md): the latest motor state per sample; off, as in
-  # the paper: neither grouped CV nor out-of-fold events improve with them, and the
-  # runner's packets carry FBG only (it refuses a model with them on)
-  actuation: false
-  actuation_signals: [position, tension]  # position, tension, bend (commanded, rad), tension_balance (diff, sum), cable_residual (the bending the cables do not explain; fitted on the offline free sweeps)
-  actuation_tolerance_s: 0.005  # a sample with no motor state this close before it is dropped
-  actuation_for: all            # all (the detector and the regressors), or regressors (location and force only; the detector stays FBG-only and keeps every sample)
+  # actuation inputs (docs/labels.md): the latest motor state per sample. The detector
+  # stays FBG-only, as in the paper (neither grouped CV nor out-of-fold events improve
+  # with them); the location and force regressors read the cable residuals, which cut
+  # their out-of-fold error 3.3 -> 1.65 mm and 0.42 -> 0.14 N (docs/evaluation.md).
+  # Recordings without motors or free sweeps: the regressors read FBG alone (said in
+  # reports/align.json); live, the runner takes the motor state beside the FBG packets
+  actuation: true
+  actuation_signals: [cable_residual]  # position, tension, bend (commanded, rad), tension_balance (diff, sum), cable_residual (the bending the cables do not explain; fitted on the offline free sweeps)
+  actuation_tolerance_s: 0.005  # a sample with no motor state this close before it has none
+  actuation_for: regressors     # all (the detector and the regressors; a sample without a motor state is dropped), or regressors (location and force only; the detector keeps every sample)
   actuation_lever_arm_mm: 2.5   # the cables' lever arm, for bend
 reference_window_s: 0.5   # that start: the CM straight and free (the rig moves from ~0.8 s)

@@ -31,10 +31,11 @@ tune:
     learning_rates: [1.0, 0.8, 0.6, 0.4, 0.2]
     subsamples: [1.0, 0.2]
     n_estimators: 500
-# the paper's features: the 9 raw wavelengths (the default is the shape profile)
+# the paper's features: the 9 raw wavelengths (the default is the shape profile), FBG only
 align:
   features:
     raw: true
     shape: false
+    actuation: false
     temporal:
       lags_ms: []   # per sample, as the paper

@@ -47,7 +47,7 @@ def data(params):  # type: ignore[no-untyped-def]
 
 
 def _cfg(params, **features):  # type: ignore[no-untyped-def]
-    spec = {**params.align.features.model_dump(), "actuation": True, **features}
+    spec = {**params.align.features.model_dump(), "actuation": True, "actuation_for": "all", "actuation_signals": ["position", "tension"], **features}
     return AlignConfig.model_validate({**params.align.model_dump(), "features": spec})
 
 
@@ -96,11 +96,14 @@ def test_a_recording_without_motors_is_refused_in_one_line_when_on(data, params)
         assert "\n" not in msg and "session off0 has no motor state" in msg and "align.features.actuation=false" in msg
 
 
-def test_off_by_default_the_dataset_is_fbg_only(data, params) -> None:  # type: ignore[no-untyped-def]
+def test_by_default_the_detector_reads_fbg_only_and_the_regressors_the_cable_residuals(data, params) -> None:  # type: ignore[no-untyped-def]
     s, labels, motors = data
-    assert FeatureSpec().actuation is False
-    offline, _, meta, report = build_dataset(s.sessions, s.fbg, labels, s.ground_truth, params.align, motors=motors, progress=False)
-    assert not {"position_left_m", "tension_left_n"} & set(offline.columns) and "actuation" not in report
+    assert FeatureSpec().actuation is False  # the spec's own default: the paper's, FBG only
+    # the pipeline's default (conf/align): the detector FBG-only, the regressors also the cable residuals
+    offline, _, meta, report = build_dataset(s.sessions.assign(placement_id="free0"), s.fbg, labels, s.ground_truth, params.align, motors=motors, progress=False)
+    assert not {"position_left_m", "tension_left_n", *CABLE_INPUTS} & set(offline.columns)
+    assert not set(meta["feature_columns"]) & set(cable_residual_names(meta["channel_names"]))
+    assert meta["regressor_columns"] == cable_residual_names(meta["channel_names"]) and report["actuation"]["for"] == "regressors"
 
 
 def test_an_empty_signal_list_is_refused_when_on() -> None:
@@ -181,3 +184,20 @@ def test_inputs_for_the_regressors_only_keep_every_sample_and_leave_the_detector
     assert np.isnan(offline.loc[~has, res].to_numpy()).all()
     np.testing.assert_allclose(offline.loc[has, res].to_numpy(), both[res].to_numpy(), rtol=0, atol=1e-9)
     assert meta["features"]["actuation_for"] == "regressors" and "actuation_for" not in both_meta["features"]
+
+
+def test_inputs_for_the_regressors_only_that_the_recordings_cannot_give_are_not_used_and_said_why(data, params) -> None:  # type: ignore[no-untyped-def]
+    s, labels, motors = data
+    cfg = _cfg(params, actuation_signals=["cable_residual"], actuation_for="regressors")
+    plain, _, plain_meta, _ = build_dataset(s.sessions, s.fbg, labels, s.ground_truth, _cfg(params, actuation=False), progress=False)
+    # no free-sweep session to fit the cable map on (s.sessions: placement off0), or no motor state at all
+    for with_motors, why in ((motors, "no offline free-sweep"), (None, "no motor state")):
+        offline, _, meta, report = build_dataset(s.sessions, s.fbg, labels, s.ground_truth, cfg, motors=with_motors, progress=False)
+        # the FBG-only dataset, value for value (the spec says actuation off, with the signals configured)
+        assert offline.equals(plain) and "regressor_columns" not in meta and meta["feature_columns"] == plain_meta["feature_columns"]
+        assert meta["features"] == {**plain_meta["features"], "actuation_signals": ["cable_residual"]}
+        assert why.replace("no offline free-sweep", "free-sweep sessions") in report["actuation"]["not_used"] or why in report["actuation"]["not_used"]
+        assert report["actuation"]["signals"] == [] and "\n" not in report["actuation"]["not_used"]
+    # asked for the detector too, the same recordings are refused, as before
+    with pytest.raises(DatasetError, match="free-sweep"):
+        build_dataset(s.sessions, s.fbg, labels, s.ground_truth, _cfg(params, actuation_signals=["cable_residual"]), motors=motors, progress=False)

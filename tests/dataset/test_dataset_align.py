@@ -63,8 +63,10 @@ def test_samples_get_labels_on_the_fbg_clock(data, params) -> None:  # type: ign
     assert set(offline["session_id"]) == {"off0"} and set(unseen["session_id"]) == {"uns0"}
     assert offline["label"].dtype == np.int8 and offline["gt_contact"].dtype == np.int8
     channels = [f"f{f}_n{n}" for f in range(3) for n in range(3)]
-    # the configured spec, with the reference wavelength align fitted when it needs one (and no cable map: none was asked for)
-    fitted = {**params.align.features.dump(), "reference_wavelength_nm": meta["features"]["reference_wavelength_nm"]}
+    # the configured spec, with the reference wavelength align fitted when it needs one; the
+    # regressors' cable residuals not used (these recordings have no motor state: no cable map)
+    used = params.align.features.model_copy(update={"actuation": False})
+    fitted = {**used.dump(), "reference_wavelength_nm": meta["features"]["reference_wavelength_nm"]}
     assert meta == {
         "feature_columns": feature_names(params.align.features, channels),
         "channel_names": channels,

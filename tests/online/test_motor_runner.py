@@ -54,7 +54,7 @@ def actuated(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
             "tension_left_n": 5.0 + 2.0 * np.sin(phase) + 0.1 * np.cos(3 * phase), "tension_right_n": 5.0 - 2.0 * np.sin(phase),
         }
     )
-    spec = {**params.align.features.model_dump(), "actuation": True, "actuation_signals": ["position", "cable_residual", "tension"]}
+    spec = {**params.align.features.model_dump(), "actuation": True, "actuation_signals": ["position", "cable_residual", "tension"], "actuation_for": "all"}
     cfg = AlignConfig.model_validate({**params.align.model_dump(), "features": spec})
     offline, _, meta, _ = build_dataset(s.sessions, s.fbg, labels, s.ground_truth, cfg, motors=motors, progress=False)
     columns = meta["feature_columns"]
@@ -255,3 +255,67 @@ def test_a_live_motor_stream_that_stops_reports_the_sensor_lost(actuated: dict[s
     assert 0.099 <= (lost_after[0] - stopped_at) / 1e9 <= 0.1 + 0.25
     assert runner.stats.sensor_lost_events >= 1 and runner.stats.motor_missing >= 40
     assert len(receiver.values("probability")) <= 51
+
+
+@pytest.fixture(scope="module")
+def localised(actuated: dict[str, Any], tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    """An FBG-only detector whose location regressor also reads the cable
+    residuals (``actuation_for: regressors``), as train ships it: one model.onnx."""
+    import onnx
+    from sklearn.ensemble import GradientBoostingClassifier
+
+    from contactguard.learners.base import Knobs
+    from contactguard.learners.regressor import Regressor, merge_outputs
+
+    params = load_params(ROOT / "params.yaml")
+    rec = actuated["recording"]
+    s = sy.make_session("free0", sy.Scene(obstacles=(sy.Oval(228, 128, 22, 15, 30),)), placement_id="free0", duration_s=8.0, seed=0)
+    labels = label_frames(s.frames, params.vision, progress=False)
+    spec = {**params.align.features.model_dump(), "actuation": True, "actuation_signals": ["cable_residual"], "actuation_for": "regressors"}
+    cfg = AlignConfig.model_validate({**params.align.model_dump(), "features": spec})
+    motors = rec.motors.assign(session_id="free0")
+    offline, _, meta, _ = build_dataset(s.sessions, s.fbg, labels, s.ground_truth, cfg, motors=motors, progress=False)
+    det_cols, reg_cols = meta["feature_columns"], meta["regressor_columns"]
+    x, y = offline[det_cols].to_numpy(), offline["label"].to_numpy()
+    clf = GradientBoostingClassifier(n_estimators=30, max_depth=3, learning_rate=0.3, random_state=0).fit(x, y)
+    xr = offline[det_cols + reg_cols].to_numpy(np.float32)
+    has = np.isfinite(xr).all(axis=1)
+    assert 0 < (~has).sum() < 0.4 * len(has)  # the motor lags and the hole: samples without a motor state
+    # a target the residuals tell (the norm), so that a regressor ignoring them would fail the check below
+    target = offline["cable_res_norm_ppm"].to_numpy()
+    loc = Regressor("sklearn_gbm", Knobs(n_estimators=40, max_depth=3, learning_rate=0.3)).fit(xr[has], target[has]).to_onnx("location")
+    merged = merge_outputs(onnx.load_from_string(export_onnx(clf, x.shape[1])), {"location": loc}).SerializeToString()
+    folder = write_model_folder(
+        tmp_path_factory.mktemp("models") / "sklearn_gbm", clf, merged, meta["channel_names"], meta["features"],
+        feature_columns=det_cols, regressor_columns=reg_cols, targets={"location": {"unit": "mm", "label": "label_s_mm"}},
+        thresholds={"on": 0.5, "off": 0.5, "min_hold_s": 0.0},
+    )
+    return {"folder": folder, "clf": clf, "offline": offline, "det": det_cols, "has": has, "recording": rec}
+
+
+def test_a_localiser_that_reads_the_motor_state_beside_an_fbg_only_detector(localised: dict[str, Any]) -> None:
+    model = load_model(str(localised["folder"]))
+    assert model.input_columns == model.feature_columns + model.regressor_columns and len(model.regressor_columns) == 13
+    detector, _ = build_detector(model, RunnerConfig(model_uri="unused"))
+    assert detector.takes_motors and detector.location_needs_motors and not detector.needs_motors
+    trace = replay_trace(detector, localised["recording"])
+    offline = localised["offline"]
+    # the detector scores every sample align kept, those without a motor state included, as batch prediction
+    np.testing.assert_array_equal(trace.t_ns, offline["t_ns"].to_numpy())
+    batch = localised["clf"].predict_proba(offline[localised["det"]].to_numpy())[:, 1]
+    assert np.abs(trace.p - batch).max() <= 1e-6
+    # while in collision, the location of batch prediction (model.onnx on align's rows); none without a motor state
+    values = model.values(offline)["location"]
+    has, on = localised["has"], trace.state == 1
+    assert np.isnan(values[~has]).all() and on[has].sum() > 20 and on[~has].sum() > 0
+    assert np.abs(trace.location[on & has] - values[on & has]).max() <= 1e-6
+    assert np.isnan(trace.location[on & ~has]).all()
+    # with no motor state at all (a recording without its motors) the alarm still sounds, with no location
+    rec = localised["recording"]
+    detector, _ = build_detector(model, RunnerConfig(model_uri="unused"))
+    bare = replay_trace(detector, Session(meta=rec.meta, fbg=rec.fbg, frames=rec.frames, motors=rec.motors.iloc[0:0]))
+    np.testing.assert_array_equal(bare.state, trace.state)
+    assert np.isnan(bare.location).all()
+    # and live on a stream without motors (LSL): no refusal, a note
+    notes = require_stream_inputs(model, "lsl")
+    assert len(notes) == 1 and "/location and /force are not sent" in notes[0]

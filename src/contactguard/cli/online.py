@@ -141,9 +141,12 @@ def register(app: typer.Typer) -> None:
                 raise ContactguardError("runner.stream.kind=replay needs a session: give --replay PATH")
             session = read_recording(stream.replay_path, _source())
             check_layout(mdl, session.meta.channel_names, f"recording {stream.replay_path}", RECORDING_LAYOUT_FIX)
-            if detector.takes_motors:
+            from contactguard.online.motors import replays_motors
+
+            motors = replays_motors(detector.needs_motors, detector.takes_motors, session)
+            if motors:
                 detector.attach_motors(list(session.meta.motor_names), f"model {mdl.uri}, recording {stream.replay_path}")
-            src: Any = ReplaySource(session, stream.replay_speed, motors=detector.takes_motors)
+            src: Any = ReplaySource(session, stream.replay_speed, motors=motors)
             where = f"session {stream.replay_path} at {stream.replay_speed:g}x"
         elif stream.kind == "lsl":
             src = LslSource(stream.lsl_name, len(stream.channel_names))

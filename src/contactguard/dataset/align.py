@@ -337,6 +337,12 @@ def build_dataset(
     lab_by = dict(tuple(labels.groupby("session_id", sort=False)))
     gt_by = dict(tuple(ground_truth.groupby("session_id", sort=False))) if ground_truth is not None and len(ground_truth) else {}
     empty_labels = labels.iloc[0:0]
+    # inputs for the regressors only, where the recordings cannot give them: the
+    # regressors read the FBG features alone, as without a force topic there is no
+    # force model (the detector never read them); reports/align.json says why
+    without = regressor_inputs_missing(sessions, motors, cfg.features)
+    if without:
+        cfg = cfg.model_copy(update={"features": cfg.features.model_copy(update={"actuation": False})})
     actuation = cfg.features.actuation
     motor_names = motor_names_of(motors) if actuation and motors is not None else []
     motors_by = dict(tuple(motors.groupby("session_id", sort=False))) if actuation and motors is not None and len(motors) else {}
@@ -386,6 +392,8 @@ def build_dataset(
         "wavelength_range_nm": wavelength_range(fbg, sessions, channel_names),
     }
     summary = {**_summary(per_session), "reference_wavelength": reference}
+    if without:
+        summary["actuation"] = {"signals": [], "for": "regressors", "configured_signals": list(spec.actuation_signals), "not_used": without}
     if actuation:
         summary["actuation"] = {
             "signals": list(spec.actuation_signals),
@@ -397,6 +405,22 @@ def build_dataset(
             **({"cable_model": cable} if cable else {}),
         }
     return offline, unseen, meta, summary
+
+
+def regressor_inputs_missing(sessions: pd.DataFrame, motors: pd.DataFrame | None, spec: FeatureSpec) -> str | None:
+    """Why the regressors' own actuation inputs (``actuation_for: regressors``)
+    cannot be made from these recordings, or None when they can (or are not asked for)."""
+    if not spec.regressor_actuation:
+        return None
+    if motors is None or motors.empty:
+        return "the recordings carry no motor state (source.topics.motors); location and force read the FBG features alone"
+    offline = sessions.loc[sessions["role"] == "offline", "placement_id"].astype(str)
+    if spec.cable_residual and not offline.str.startswith("free").any():
+        return (
+            "cable_residual's map is fitted on offline free-sweep sessions (placement_id free<i>) and there is none; "
+            "location and force read the FBG features alone (record a minute of free sweeps with the obstacle removed)"
+        )
+    return None
 
 
 def wavelength_range(fbg: pd.DataFrame, sessions: pd.DataFrame, channel_names: list[str]) -> dict[str, list[float]]:

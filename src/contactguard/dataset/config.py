@@ -144,9 +144,12 @@ class FeatureSpec(Section):
 
     def dump(self) -> dict[str, Any]:
         """The spec as dataset.json and the models' metadata store it: fields
-        that are unset or at the value every earlier spec had (cable_model
-        None, actuation_for "all") left out, so such a spec reads as before."""
-        exclude = {k for k, unset in (("cable_model", self.cable_model is None), ("actuation_for", self.actuation_for == "all")) if unset}
+        that are unset or mean what every earlier spec meant (cable_model
+        None; actuation_for "all", or with actuation off) left out, so such a
+        spec reads as before."""
+        exclude = {
+            k for k, unset in (("cable_model", self.cable_model is None), ("actuation_for", self.actuation_for == "all" or not self.actuation)) if unset
+        }
         return self.model_dump(mode="json", exclude=exclude or None)
 
     @property

@@ -470,12 +470,20 @@ def _location_section(result: LibraryResult, results: list[LibraryResult]) -> li
     if not loc:
         return []
     targets = result.metadata.get("targets") or {}
+    own = result.metadata.get("regressor_columns") or []
+    inputs = (
+        f" They read the detector's FBG features and {len(own)} inputs of their own from the motor state "
+        f"(`{own[0]}` ... `{own[-1]}`; the detector never reads them): without a motor state the alarm sounds, "
+        "with no location or force."
+        if own
+        else ""
+    )
     lines = [
         "## Contact location and force",
         "",
         "The same model.onnx computes the contact's arc length from the base (`location`, mm; trained on the "
         "vision labels of the offline contact samples) and, where the recordings label it, the contact force "
-        "(`force`, N); the runner sends both while the state is collision. Chosen by grouped CV: "
+        f"(`force`, N); the runner sends both while the state is collision.{inputs} Chosen by grouped CV: "
         + "; ".join(
             f"{name} `{t.get('params', {}).get('n_estimators')}` trees of depth `{t.get('params', {}).get('max_depth')}`, "
             f"out-of-fold median |error| {_f((t.get('cv') or {}).get('chosen', {}).get('median_abs'), '.2f')} {t.get('unit')}"

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from contactguard.dataset.actuation import CABLE_INPUTS, actuation_map, actuation_names, bending_names, bending_spec, cable_residuals, merged_names, state_columns
+from contactguard.dataset.actuation import CABLE_INPUTS, actuation_map, actuation_names, bending_names, bending_spec, cable_design, merged_names, state_columns
 from contactguard.dataset.config import FeatureSpec
 from contactguard.errors import ModelError
 
@@ -70,7 +70,10 @@ class MotorInput:
                 raise ModelError(f"{where}: the model's spec has cable_residual without its fitted cable_model; retrain it (align fits the map)")
             self._cable = np.asarray(spec.cable_model, dtype=np.float64)
             self._bend = np.zeros(len(bending_names(channel_names)))
+            self._free = np.zeros(len(self._bend))
             self._bend_of = make_row_transform(bending_spec(spec), channel_names, self._bend)
+            # where the cable inputs sit in the merged state
+            self._cable_at = sum(used for kind, _, used in self._layout[: [kind for kind, _, _ in self._layout].index("cable")])
 
     def push(self, t_ns: int, state: np.ndarray) -> bool:
         """The motor state ``state`` (:attr:`state_names` order) at device time
@@ -80,6 +83,10 @@ class MotorInput:
             return False
         self._t = int(t_ns)
         np.dot(self._map, np.asarray(state, dtype=np.float64)[self._used], out=self._v)
+        if self._cable is not None:
+            # the bending the cables alone give, once per state (cable_design @ cable_model)
+            k = self._cable_at
+            np.dot(cable_design(self._v[None, k : k + len(CABLE_INPUTS)])[0], self._cable, out=self._free)
         return True
 
     def reset(self) -> None:
@@ -96,8 +103,15 @@ class MotorInput:
             if kind == "copy":
                 out[j : j + width] = self._v[k : k + width]
             else:
+                # dataset.actuation.cable_residuals for one row, without allocating:
+                # the residual bending, its profile (over the norm + 1 ppm) and the norm
+                b = len(self._bend)
                 self._bend_of(wavelength_nm)
-                out[j : j + width] = cable_residuals(self._bend[None, :], self._v[None, k : k + used], self._cable)[0]
+                res = out[j : j + b]
+                np.subtract(self._bend, self._free, out=res)
+                norm = float(np.sqrt(np.dot(res, res))) + 1.0
+                np.divide(res, norm, out=out[j + b : j + 2 * b])
+                out[j + 2 * b] = norm
             j += width
             k += used
         return True
@@ -116,3 +130,11 @@ def recorded_states(session: Any, where: str) -> tuple[np.ndarray, np.ndarray]:
         raise ModelError(f"{where}: its motor state lacks {', '.join(missing)} for its motors {list(session.meta.motor_names)}; re-record or re-export it")
     motors = motors.sort_values("t_ns", kind="stable")
     return motors["t_ns"].to_numpy(np.int64), np.ascontiguousarray(motors[names].to_numpy(np.float64))
+
+
+def replays_motors(needs: bool, takes: bool, session: Any) -> bool:
+    """Whether a replay plays ``session``'s motor topic: when the model takes the
+    motor state and its detector ``needs`` it (a recording without one is then
+    refused, :func:`recorded_states`), or only its regressors do and the
+    recording has one (without, the alarm replays with no location)."""
+    return takes and (needs or (session.motors is not None and not session.motors.empty))

@@ -547,8 +547,10 @@ def replay_trace(detector: Detector, session: Any) -> Any:
 
     detector.reset()
     # a model with actuation inputs: the recording's motor topic, each state before the samples it precedes
+    from contactguard.online.motors import replays_motors
+
     motors = None
-    if detector.takes_motors:
+    if replays_motors(detector.needs_motors, detector.takes_motors, session):
         where = f"model {detector.model.uri}, recording of session {session.meta.session_id}"
         motors = detector.attach_motors(list(session.meta.motor_names), where)
     src = ReplaySource(session, speed=0, motors=motors is not None)

@@ -105,6 +105,9 @@ def main() -> None:
     report = run(load_params())
     err = report["offset_abs_error_ns"]["max"]
     shown = "n/a" if err is None else f"{err / 1e6:.2f} ms"
+    unused = report.get("actuation", {}).get("not_used")
+    if unused:
+        print(f"align.features.actuation_for regressors: not used, {unused}", flush=True)
     ref = report.get("reference_wavelength", {})
     if ref.get("source") == "fitted":
         print(f"reference wavelength fitted on {len(ref['sessions'])} offline session(s), first {ref['window_s']} s of each", flush=True)
