@@ -346,9 +346,10 @@ def _time_parts(detector: Any) -> dict[str, list[int]]:
         out["regressors"] = []
         where = detector._where
 
-        def timed_where(_f: Any = where, _a: Any = out["regressors"].append) -> None:
+        # (with regressors that read the motor state, their own inputs are filled in here too)
+        def timed_where(v: np.ndarray, t_ns: int, _f: Any = where, _a: Any = out["regressors"].append) -> None:
             t0 = perf()
-            _f()
+            _f(v, t_ns)
             _a(perf() - t0)
 
         detector._where = timed_where

@@ -19,10 +19,12 @@ live sources take (the ``CGMO`` packet beside the FBG packets over UDP, or
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from contactguard.dataset.actuation import CABLE_INPUTS, actuation_map, actuation_names, bending_names, bending_spec, cable_design, merged_names, state_columns
 from contactguard.dataset.config import FeatureSpec
@@ -39,8 +41,6 @@ class MotorInput:
     must give; ``where`` names the model and the stream in a refusal."""
 
     def __init__(self, spec: FeatureSpec, motor_names: Sequence[str], channel_names: Sequence[str], expected: Sequence[str], where: str) -> None:
-        from contactguard.dataset.features import make_row_transform
-
         names = actuation_names(spec, motor_names, channel_names)
         if names != list(expected):
             raise ModelError(
@@ -59,6 +59,7 @@ class MotorInput:
         self._tol_ns = int(round(spec.actuation_tolerance_s * 1e9))
         self._t: int | None = None
         self._v = np.full(len(self.columns), np.nan)
+        self._complete = False
         # per signal: (kind, width in the output, width in the merged state)
         self._layout: list[tuple[str, int, int]] = []
         for signal in spec.actuation_signals:
@@ -68,10 +69,18 @@ class MotorInput:
         if spec.cable_residual:
             if spec.cable_model is None:
                 raise ModelError(f"{where}: the model's spec has cable_residual without its fitted cable_model; retrain it (align fits the map)")
+            from contactguard.dataset.features import _INV_REF_NM, _log_maps
+
             self._cable = np.asarray(spec.cable_model, dtype=np.float64)
-            self._bend = np.zeros(len(bending_names(channel_names)))
-            self._free = np.zeros(len(self._bend))
-            self._bend_of = make_row_transform(bending_spec(spec), channel_names, self._bend)
+            bend, _, at = _log_maps(bending_spec(spec), channel_names)  # the bending spec's maps, as align's
+            assert bend is not None and at is not None
+            self._m = np.ascontiguousarray(bend[:, at])
+            ref = spec.reference_wavelength_nm
+            self._inv_ref = np.full(len(channel_names), _INV_REF_NM) if ref is None else 1.0 / np.asarray(ref, dtype=np.float64)
+            self._log_w = np.zeros(len(channel_names))
+            self._free = np.zeros(self._m.shape[1])
+            if self._m.shape[1] != len(bending_names(channel_names)):
+                raise ModelError(f"{where}: the cable map's bending has {self._m.shape[1]} components, the channels {len(bending_names(channel_names))}")
             # where the cable inputs sit in the merged state
             self._cable_at = sum(used for kind, _, used in self._layout[: [kind for kind, _, _ in self._layout].index("cable")])
 
@@ -83,6 +92,7 @@ class MotorInput:
             return False
         self._t = int(t_ns)
         np.dot(self._map, np.asarray(state, dtype=np.float64)[self._used], out=self._v)
+        self._complete = bool(np.isfinite(self._v).all())  # once per state, not per sample
         if self._cable is not None:
             # the bending the cables alone give, once per state (cable_design @ cable_model)
             k = self._cable_at
@@ -96,22 +106,14 @@ class MotorInput:
         """The actuation columns of the sample at ``t_ns`` into ``out``; False
         (``out`` untouched) when no state at or before it is within the
         tolerance, or the latest lacks a chosen signal."""
-        if self._t is None or t_ns < self._t or t_ns - self._t > self._tol_ns or not np.isfinite(self._v).all():
+        if self._t is None or t_ns < self._t or t_ns - self._t > self._tol_ns or not self._complete:
             return False
         j = k = 0
         for kind, width, used in self._layout:
             if kind == "copy":
                 out[j : j + width] = self._v[k : k + width]
             else:
-                # dataset.actuation.cable_residuals for one row, without allocating:
-                # the residual bending, its profile (over the norm + 1 ppm) and the norm
-                b = len(self._bend)
-                self._bend_of(wavelength_nm)
-                res = out[j : j + b]
-                np.subtract(self._bend, self._free, out=res)
-                norm = float(np.sqrt(np.dot(res, res))) + 1.0
-                np.divide(res, norm, out=out[j + b : j + 2 * b])
-                out[j + 2 * b] = norm
+                _cable_columns(wavelength_nm, self._inv_ref, self._m, self._free, self._log_w, out, j)
             j += width
             k += used
         return True
@@ -138,3 +140,26 @@ def replays_motors(needs: bool, takes: bool, session: Any) -> bool:
     refused, :func:`recorded_states`), or only its regressors do and the
     recording has one (without, the alarm replays with no location)."""
     return takes and (needs or (session.motors is not None and not session.motors.empty))
+
+
+
+@njit(cache=True)
+def _cable_columns(w, inv_ref, m, free, log_w, out, j):  # noqa: ANN001, ANN202 (numba types)
+    """dataset.actuation.cable_residuals for one sample, in one call: the
+    bending vectors ``1e6 ln(w / ref) @ m`` less the cables' share ``free``,
+    into ``out[j:]`` as residuals, their profile (over the norm + 1 ppm) and the norm."""
+    c, b = m.shape
+    for i in range(c):
+        log_w[i] = math.log(w[i] * inv_ref[i])
+    ss = 0.0
+    for k in range(b):
+        acc = 0.0
+        for i in range(c):
+            acc += log_w[i] * m[i, k]
+        r = acc - free[k]
+        out[j + k] = r
+        ss += r * r
+    norm = math.sqrt(ss) + 1.0
+    for k in range(b):
+        out[j + b + k] = out[j + k] / norm
+    out[j + 2 * b] = norm
