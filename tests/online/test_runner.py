@@ -263,15 +263,17 @@ def test_allow_list_drops_other_senders(tiny_model: TinyModel) -> None:
     assert src.drops == {"not_allowed": 1}
 
 
-def test_osc_source_takes_floats_and_drops_the_rest() -> None:
+def msg(address: str, values: list[Any]) -> bytes:
+    """One OSC message datagram, as a sender builds it."""
     from pythonosc.osc_message_builder import OscMessageBuilder
 
-    def msg(address: str, values: list[Any]) -> bytes:
-        b = OscMessageBuilder(address)
-        for x in values:
-            b.add_arg(x)
-        return b.build().dgram
+    b = OscMessageBuilder(address)
+    for x in values:
+        b.add_arg(x)
+    return b.build().dgram
 
+
+def test_osc_source_takes_floats_and_drops_the_rest() -> None:
     src = OscSource("127.0.0.1", 0, 3, address="/contactguard/fbg")
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     for d in (
@@ -293,14 +295,6 @@ def test_osc_source_takes_floats_and_drops_the_rest() -> None:
 
 
 def test_motor_states_come_as_their_own_messages_and_a_source_without_motors_drops_them() -> None:
-    from pythonosc.osc_message_builder import OscMessageBuilder
-
-    def msg(address: str, values: list[Any]) -> bytes:
-        b = OscMessageBuilder(address)
-        for x in values:
-            b.add_arg(x)
-        return b.build().dgram
-
     state = [1e-3, -1e-3, 6.5, 3.5]  # positions left, right; tensions left, right
     sent = (
         msg("/contactguard/motors", state),
