@@ -48,6 +48,19 @@ def bending_spec(spec: FeatureSpec) -> FeatureSpec:
     return spec.model_copy(update={"raw": False, "differential": False, "bending": True, "shape": False, "temporal": TemporalSpec(), "actuation": False})
 
 
+def bending_maps(spec: FeatureSpec, channel_names: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
+    """``(m, inv_ref)``: a sample's bending vectors, the :func:`bending_names`
+    components, are ``ln(wavelength_nm * inv_ref) @ m`` ((C, B), ppm), the maps
+    of :func:`bending_spec`'s transform (the online cable residuals' one call)."""
+    from contactguard.dataset.features import _INV_REF_NM, _log_maps
+
+    m, _, at = _log_maps(bending_spec(spec), channel_names)
+    assert m is not None and at is not None  # a bending spec always has them
+    ref = spec.reference_wavelength_nm
+    inv_ref = np.full(len(channel_names), _INV_REF_NM) if ref is None else 1.0 / np.asarray(ref, dtype=np.float64)
+    return np.ascontiguousarray(m[:, at]), inv_ref
+
+
 def bending_names(channel_names: Sequence[str]) -> list[str]:
     """The bending components the cable map predicts, ``n<k>_bend_{x,y}_ppm`` per node."""
     from contactguard.dataset.features import sample_feature_names

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
-from contactguard.dataset.actuation import CABLE_INPUTS, actuation_map, actuation_names, bending_names, bending_spec, cable_design, merged_names, state_columns
+from contactguard.dataset.actuation import CABLE_INPUTS, actuation_map, actuation_names, bending_maps, bending_names, cable_design, merged_names, state_columns
 from contactguard.dataset.config import FeatureSpec
 from contactguard.errors import ModelError
 
@@ -69,14 +69,8 @@ class MotorInput:
         if spec.cable_residual:
             if spec.cable_model is None:
                 raise ModelError(f"{where}: the model's spec has cable_residual without its fitted cable_model; retrain it (align fits the map)")
-            from contactguard.dataset.features import _INV_REF_NM, _log_maps
-
             self._cable = np.asarray(spec.cable_model, dtype=np.float64)
-            bend, _, at = _log_maps(bending_spec(spec), channel_names)  # the bending spec's maps, as align's
-            assert bend is not None and at is not None
-            self._m = np.ascontiguousarray(bend[:, at])
-            ref = spec.reference_wavelength_nm
-            self._inv_ref = np.full(len(channel_names), _INV_REF_NM) if ref is None else 1.0 / np.asarray(ref, dtype=np.float64)
+            self._m, self._inv_ref = bending_maps(spec, channel_names)  # the bending spec's maps, as align's
             self._log_w = np.zeros(len(channel_names))
             self._free = np.zeros(self._m.shape[1])
             if self._m.shape[1] != len(bending_names(channel_names)):
