@@ -47,8 +47,6 @@ class MotorInput:
                 f"{where}: the model's actuation inputs are {list(expected)} but the motors {list(motor_names)} give {names}; "
                 "feed it the motors of the rig it was trained on (a recording's motor topic; live, runner.stream.motor_names)"
             )
-        self.spec = spec
-        self.motor_names = list(motor_names)
         self.columns = merged_names(spec, motor_names)
         # what a motor message carries, and the map from it to the merged columns
         self.state_names = state_columns(motor_names)

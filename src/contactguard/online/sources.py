@@ -371,7 +371,7 @@ class ReplaySource:
         if i >= len(self._t):
             return -1
         motor = m < len(self._mt) and self._mt[m] <= self._t[i]
-        if self.speed > 0 and len(self._t):
+        if self.speed > 0:
             now = time.monotonic_ns()
             if self._start_ns is None:
                 self._start_ns = now
