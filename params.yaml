@@ -311,6 +311,9 @@ evaluate:
     max_latency_p95_ms: 150.0
     min_kind_balanced_accuracy: 0.9
   cv_gates: true
+  rank_by:
+  - latency_p95_ms
+  - cv
   events:
     merge_gap_s: 0.2
     min_duration_s: 0.1

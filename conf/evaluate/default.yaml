@@ -13,6 +13,12 @@ gates:
 # offline sessions (grouped CV, as in train) pass these gates; all when none
 # does. The unseen sessions are never used to choose.
 cv_gates: true
+# the order those libraries are ranked in (a tie goes down the list): the
+# out-of-fold p95 detection latency against the vision labels (shortest first),
+# then the grouped CV score from tuning (best first). Also: latency_median_ms,
+# false_alarms_per_min, missed_share (lowest first). The gates bound false alarms
+# and misses; within them the detector that warns sooner wins (docs/evaluation.md)
+rank_by: [latency_p95_ms, cv]
 events:
   merge_gap_s: 0.2
   min_duration_s: 0.1

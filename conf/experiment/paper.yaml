@@ -14,6 +14,8 @@ cv:
   k: 4
   shuffle: true
   select_by: kfold   # the paper chose by shuffled k-fold; the default chooses by placement
+evaluate:
+  rank_by: [cv]      # the paper chose by accuracy alone
 tune:
   max_rows: null
   stage1:

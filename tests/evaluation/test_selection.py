@@ -1,5 +1,5 @@
-"""The winner is chosen on cross-validation alone; the gates decide whether it
-may be champion, and say why not."""
+"""The winner is chosen on the offline sessions alone (out-of-fold events and
+cross-validation); the gates decide whether it may be champion, and say why not."""
 
 from __future__ import annotations
 
@@ -7,10 +7,19 @@ import json
 from pathlib import Path
 
 import pytest
+from pydantic import ValidationError
 
 from contactguard.errors import ContactguardError
-from contactguard.evaluation.config import GatesConfig
-from contactguard.evaluation.selection import CvScore, choose_winner, cv_gate_failures, gate_failures, read_cv_score
+from contactguard.evaluation.config import EvaluateConfig, GatesConfig
+from contactguard.evaluation.selection import (
+    CvScore,
+    choose_winner,
+    cv_gate_failures,
+    gate_failures,
+    out_of_fold_figures,
+    read_cv_score,
+    rule_reason,
+)
 
 # within every default gate (issue 12: FA <= 1/min, missed <= 2 %, p95 <= 150 ms, bal. acc. >= 0.9 for every kind)
 GOOD = {
@@ -90,6 +99,48 @@ def test_only_eligible_libraries_can_win_unless_none_is() -> None:
     assert choose_winner(scores, eligible={"a", "c"}).library == "c"
     assert choose_winner(scores, eligible=set()).library == "b"
     assert choose_winner(scores, eligible=None).library == "b"
+
+
+def test_the_default_rule_prefers_the_quicker_detector_among_those_that_pass_the_gates() -> None:
+    # given three libraries: the best CV score is the slowest to warn out of fold, one fails the gates
+    scores = [score("a", 0.996), score("b", 0.994), score("c", 0.999)]
+    oof = {
+        "a": {"latency_p95_ms": 101.0},
+        "b": {"latency_p95_ms": 80.0},
+        "c": {"latency_p95_ms": 40.0},
+    }
+    rule = EvaluateConfig().rank_by
+    # then the quickest eligible one wins; the fastest ineligible one cannot
+    assert choose_winner(scores, eligible={"a", "b"}, rank_by=rule, out_of_fold=oof).library == "b"
+    # a tie in latency goes to the CV score, an unmeasured latency ranks last
+    tied = oof | {"a": {"latency_p95_ms": 80.0}}
+    assert choose_winner(scores, eligible={"a", "b"}, rank_by=rule, out_of_fold=tied).library == "a"
+    assert choose_winner(scores, eligible={"a", "b"}, rank_by=rule, out_of_fold={"a": {"latency_p95_ms": 200.0}}).library == "a"
+    # the paper's rule (rank_by [cv]) and a choice without eligible libraries read the CV score alone
+    assert choose_winner(scores, eligible={"a", "b"}, rank_by=["cv"], out_of_fold=oof).library == "a"
+    assert choose_winner(scores, eligible=set(), rank_by=rule, out_of_fold=oof).library == "c"
+    assert choose_winner(scores, eligible=None, rank_by=rule, out_of_fold=oof).library == "c"
+
+
+def test_the_rule_reads_the_out_of_fold_events_against_the_vision_labels() -> None:
+    # given a model whose out-of-fold latency is 30 ms against the truth and 80 ms against the camera
+    meta = {"cv": {"out_of_fold": GOOD["overall"] | {"latency_p95_ms": 30.0, "latency_p95_ms_vision": 80.0}}}
+    # then the rule ranks it by what a lab has, and says so in the registry's reason
+    figures = out_of_fold_figures(meta)
+    assert figures["latency_p95_ms"] == 80.0
+    reason = rule_reason(["latency_p95_ms", "cv"], score("a", 0.9941), figures)
+    assert reason == (
+        "the shortest out-of-fold p95 detection latency (80 ms against the vision labels), "
+        "then the best cross-validated score (grouped 0.9941)"
+    )
+    assert out_of_fold_figures({"cv": {}}) == {}
+
+
+def test_an_unknown_ranking_figure_is_refused_in_one_line() -> None:
+    with pytest.raises(ContactguardError, match="evaluate.rank_by: unknown"):
+        choose_winner([score("a", 0.9)], eligible={"a"}, rank_by=["accuracy"])
+    with pytest.raises(ValidationError):
+        EvaluateConfig(rank_by=["accuracy"])
 
 
 def test_out_of_fold_gates_read_the_training_metadata() -> None:

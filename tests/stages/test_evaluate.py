@@ -165,7 +165,34 @@ def test_a_library_whose_out_of_fold_alarms_fail_the_gates_does_not_win(
     assert "sklearn_hist may not win: out of fold, false alarms per minute 5 > 1" in capsys.readouterr().out
     out = CliRunner().invoke(app, ["summary"])
     assert out.exit_code == 0, out.output
-    assert "sklearn_gbm 0.40 [0.10,1.00], sklearn_hist 5.00 [3.90,6.30]; may win: sklearn_gbm" in " ".join(out.output.split())
+    text = " ".join(out.output.split())
+    assert "sklearn_gbm 0.40 [0.10,1.00], sklearn_hist 5.00 [3.90,6.30];" in text and "; may win: sklearn_gbm" in text
+
+
+def test_of_the_libraries_that_pass_the_gates_the_one_that_warns_sooner_wins(
+    make_project: Callable[..., Path], registry_uri: str
+) -> None:
+    # given: two quiet models; the better CV score is 40 ms slower to warn out of fold (against the camera)
+    quiet = {
+        "balanced_accuracy": 0.95, "false_alarms_per_min": 0.4, "missed_share": 0.0, "latency_p95_ms": 60.0,
+        "by_kind": {"placement": {"balanced_accuracy": 0.95, "n_events": 60.0}},
+    }
+    make_project({
+        "sklearn_gbm": {"cv": 0.95, "out_of_fold": quiet | {"latency_p95_ms_vision": 120.0}},
+        "sklearn_hist": {"cv": 0.94, "seed": 1, "out_of_fold": quiet | {"latency_p95_ms_vision": 80.0}},
+    })
+
+    # when
+    metrics, promo = run_stage()
+
+    # then: the quicker one wins, and the registry and the model card say by which rule
+    assert promo["winner"] == "sklearn_hist" and promo["alias"] == "champion"
+    client = registry.connect(registry_uri)
+    (entry,) = registry.history(client, NAME)
+    assert entry["reason"].startswith("the shortest out-of-fold p95 detection latency (80 ms against the vision labels), then the best")
+    card = Path("reports/model_card.md").read_text()
+    assert "the winner is the one with the shortest out-of-fold p95 detection latency, then the best cross-validated score" in card
+    assert promo["rank_by"] == ["latency_p95_ms", "cv"]
 
 
 def test_with_no_library_passing_out_of_fold_the_best_cv_score_wins(make_project: Callable[..., Path]) -> None:

@@ -202,6 +202,8 @@ def register(app: typer.Typer) -> None:
             console.print(
                 "out of fold (offline, each placement unseen), FA/min: "
                 + ", ".join(f"{lib} {_fmt(o.get('false_alarms_per_min'), '.2f')}{_bracket(o, 'false_alarms_per_min')}" for lib, o in oof.items())
+                + "; p95 latency against the vision labels (ms): "
+                + ", ".join(f"{lib} {_fmt(o.get('latency_p95_ms_vision'), '.0f')}" for lib, o in oof.items())
                 + (f"; may win: {', '.join(eligible)}" if eligible else "; none passes the gates, so the best CV wins"),
                 markup=False,
                 highlight=False,

@@ -64,11 +64,22 @@ class EvaluateConfig(Section):
     location: LocationConfig = LocationConfig()
     events: EventsConfig = EventsConfig()
     intervals: IntervalsConfig = IntervalsConfig()
-    # the winner is the best cross-validated score among the libraries whose
-    # out-of-fold (grouped) predictions on the offline sessions pass the gates
-    # (metadata.json cv.out_of_fold); all of them when none does. The unseen
-    # sessions still only gate. false: the best score, whatever its events.
+    # the winner is chosen among the libraries whose out-of-fold (grouped)
+    # predictions on the offline sessions pass the gates (metadata.json
+    # cv.out_of_fold); the best cross-validated score among all of them when
+    # none does. The unseen sessions still only gate. false: the best score,
+    # whatever its events.
     cv_gates: bool = True
+    # the order those libraries are ranked in (a tie goes down the list, then to
+    # the smaller CV spread, the faster fit, the order of model.libraries): cv,
+    # the grouped CV score from tuning (highest first), or an out-of-fold event
+    # figure against the vision labels (lowest first): latency_p95_ms,
+    # latency_median_ms, false_alarms_per_min, missed_share. The gates already
+    # bound false alarms and misses; within them the default prefers the
+    # detector that warns sooner, then the CV score (docs/evaluation.md)
+    rank_by: list[Literal["cv", "latency_p95_ms", "latency_median_ms", "false_alarms_per_min", "missed_share"]] = Field(
+        default_factory=lambda: ["latency_p95_ms", "cv"], min_length=1
+    )
     # sample-level accuracy, balanced accuracy and F1 threshold the probability here
     # (the classifier's own decision, as in the paper); event metrics use the
     # model's hysteresis thresholds from its metadata.json

@@ -3,8 +3,8 @@
 Every trained model becomes a version of one registered model, tagged with
 what a person filters on (library, experiment, git commit, gates passed, role,
 layout), its figures with their intervals in its description. The winner
-(best CV score among the libraries that pass the gates out of fold,
-``evaluation.selection``) gets ``champion`` when it passes the gates on the
+(first by ``evaluate.rank_by`` among the libraries that pass the gates out of
+fold, ``evaluation.selection``) gets ``champion`` when it passes the gates on the
 unseen sessions, else ``candidate``; a failing winner never displaces the
 champion. ``evaluate.promote`` says when the aliases may move at all: a DVC
 experiment (``auto``, the default) registers and tags its versions but moves
@@ -25,6 +25,7 @@ import pandas as pd
 
 from contactguard.evaluation.intervals import interval
 from contactguard.evaluation.report import Decision, LibraryResult
+from contactguard.evaluation.selection import out_of_fold_figures, rule_reason
 from contactguard.tracking import registry
 from contactguard.tracking.runs import flatten, git_commit, pipeline_label, stage_run
 
@@ -212,9 +213,11 @@ def decide(
     policy: str = "auto",
     experiment: str | None = None,
     run_id: str | None = None,
+    rank_by: Sequence[str] = ("cv",),
 ) -> Decision:
     """Give the winner its alias and record why (see :mod:`contactguard.tracking.registry`);
-    ``policy`` is ``evaluate.promote``, ``experiment`` the DVC experiment (None in the workspace)."""
+    ``policy`` is ``evaluate.promote``, ``experiment`` the DVC experiment (None in the workspace),
+    ``rank_by`` the rule that chose the winner (``evaluate.rank_by``)."""
     w = next(r for r in results if r.library == winner)
     assert w.version is not None, "register_results first"
     by = "evaluate stage"
@@ -233,8 +236,11 @@ def decide(
             w.version,
             registry.CHAMPION,
             reason=(
-                f"best cross-validated score ({w.cv.select_by} {w.cv.mean:.4f})"
-                + (" of the libraries that pass the gates out of fold" if not w.cv_failures else "")
+                (
+                    rule_reason(rank_by, w.cv, out_of_fold_figures(w.metadata)) + " of the libraries that pass the gates out of fold"
+                    if not w.cv_failures
+                    else rule_reason(("cv",), w.cv, {})
+                )
                 + " and passed every gate"
             ),
             by=by,
@@ -249,7 +255,7 @@ def decide(
             cleared[registry.CANDIDATE] = held
         return Decision(name, winner, w.version, registry.CHAMPION, [], w.version, winner, promo.previous, promo.changed, cleared)
     registry.promote(
-        client, name, w.version, registry.CANDIDATE, reason="best CV score, failed a gate", by=by, run_id=run_id,
+        client, name, w.version, registry.CANDIDATE, reason="the winner, failed a gate", by=by, run_id=run_id,
         experiment=experiment or WORKSPACE,
     )
     client.set_model_version_tag(name, w.version, registry.ROLE, registry.CANDIDATE)

@@ -14,7 +14,7 @@ from contactguard.evaluation.config import EvaluateConfig
 from contactguard.evaluation.evaluate import ModelEvaluation
 from contactguard.evaluation.intervals import SUFFIX, with_interval
 from contactguard.evaluation.metrics import VISION_SUFFIX, is_event_key
-from contactguard.evaluation.selection import CvScore
+from contactguard.evaluation.selection import CvScore, rule_phrase
 
 
 @dataclass
@@ -187,6 +187,8 @@ def promotion_document(decision: Decision, results: list[LibraryResult], cfg: Ev
         "winner": decision.winner,
         "winner_version": decision.winner_version,
         "select_by": results[0].cv.select_by if results else None,
+        # how the winner was ranked among the libraries that pass the gates out of fold
+        "rank_by": list(cfg.rank_by) if cfg.cv_gates else ["cv"],
         "alias": decision.alias,
         "gate_failures": decision.failures,
         "champion": {"version": decision.champion_version, "library": decision.champion_library},
@@ -375,7 +377,8 @@ def model_card(
         "",
         "## Decision thresholds",
         "",
-        f"Hysteresis (chosen in training from the out-of-fold validation ROC): alarm on at P >= {th.on:.3f}, "
+        f"Hysteresis (chosen in training from the out-of-fold probabilities by `model.threshold_rule`, docs/training.md): "
+        f"alarm on at P >= {th.on:.3f}, "
         f"off at P <= {th.off:.3f}, each state held at least {th.min_hold_s:.2f} s. Sample-level accuracy, "
         f"balanced accuracy and F1 use P >= {cfg.sample_threshold:g}; event figures use the hysteresis.",
         "",
@@ -412,7 +415,7 @@ def model_card(
         *_table(
             [
                 "library", "version", f"CV ({result.cv.select_by})", "out-of-fold false alarms/min",
-                "bal. acc.", "latency p95 (ms)", "false alarms/min", "gates",
+                "out-of-fold latency p95, vision (ms)", "bal. acc.", "latency p95 (ms)", "false alarms/min", "gates",
             ],
             [
                 [
@@ -420,6 +423,7 @@ def model_card(
                     str(r.version or "n/a"),
                     _f(r.cv.mean, ".4f"),
                     _cell(((r.metadata.get("cv") or {}).get("out_of_fold") or {}), "false_alarms_per_min", ".2f"),
+                    _cell_suffixed(((r.metadata.get("cv") or {}).get("out_of_fold") or {}), "latency_p95_ms" + VISION_SUFFIX, ".0f"),
                     _cell(r.evaluation.metrics["overall"], "balanced_accuracy", ".3f"),
                     _cell(r.evaluation.metrics["overall"], "latency_p95_ms", ".0f"),
                     _cell(r.evaluation.metrics["overall"], "false_alarms_per_min", ".2f"),
@@ -434,8 +438,9 @@ def model_card(
         *_table(["gate", "value"], [[k, _f(v, "g") if v is not None else "off"] for k, v in cfg.gates.model_dump().items()]),
         "",
         (
-            "The winner is the library with the best cross-validated score among those whose out-of-fold "
-            "figures pass these gates (among all when none does); "
+            "Among the libraries whose out-of-fold figures (events against the vision labels) pass these gates, "
+            f"the winner is the one with {rule_phrase(cfg.rank_by)} (`evaluate.rank_by`; among all, the best "
+            "cross-validated score when none passes); "
             if cfg.cv_gates
             else "The winner is the library with the best cross-validated score; "
         )

@@ -1,17 +1,20 @@
 """Which library wins, and whether it may ship.
 
-The winner is chosen on the offline data alone: the best cross-validated
-score from tuning (``reports/tune/<library>.json``: ``chosen[select_by]["mean"]``)
-among the libraries whose out-of-fold predictions (grouped, from train:
-``metadata.json`` ``cv.out_of_fold``) pass the gates, or among all when none
-does (``evaluate.cv_gates``). The unseen sessions are never used to choose,
-only to gate: the winner becomes ``champion`` only when its unseen figures
-pass every configured gate.
+The winner is chosen on the offline data alone. Among the libraries whose
+out-of-fold predictions (grouped, from train: ``metadata.json``
+``cv.out_of_fold``) pass the gates (``evaluate.cv_gates``), it is the first by
+``evaluate.rank_by``: by default the shortest out-of-fold p95 detection
+latency against the vision labels, then the best cross-validated score from
+tuning (``reports/tune/<library>.json``: ``chosen[select_by]["mean"]``). When
+none passes, or without the gates, it is the best cross-validated score. The
+unseen sessions are never used to choose, only to gate: the winner becomes
+``champion`` only when its unseen figures pass every configured gate.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -49,16 +52,36 @@ def read_cv_score(path: str | Path, library: str) -> CvScore:
     return CvScore(library, str(select_by), mean, float(std) if std is not None else None, report)
 
 
+# what the eligible libraries may be ranked by besides "cv" (the cross-validated
+# score, highest first): out-of-fold event figures, lowest first
+RANK_FIGURES = ("latency_p95_ms", "latency_median_ms", "false_alarms_per_min", "missed_share")
+
+
 def choose_winner(
-    scores: list[CvScore], fit_time_s: dict[str, float] | None = None, eligible: set[str] | None = None
+    scores: list[CvScore],
+    fit_time_s: dict[str, float] | None = None,
+    eligible: set[str] | None = None,
+    rank_by: Sequence[str] = ("cv",),
+    out_of_fold: dict[str, dict[str, Any]] | None = None,
 ) -> CvScore:
-    """Highest cross-validated mean among the ``eligible`` libraries (all when
-    None or when none of them is scored); ties go to the smaller spread, then
-    the faster fit, then the order of ``model.libraries``."""
+    """The first of the ``eligible`` libraries by ``rank_by``, in order: "cv"
+    (the cross-validated mean, highest first) or one of :data:`RANK_FIGURES`
+    read from ``out_of_fold[library]`` (lowest first; unmeasured last). Ties go
+    down the list, then to the smaller spread, the faster fit, the order of
+    ``model.libraries``. When ``eligible`` is None or holds none of them, the
+    highest cross-validated mean among all: an event figure only ranks
+    detectors that pass the gates (one that misses half the contacts can be
+    quick on the rest)."""
     if not scores:
         raise ContactguardError("no trained library to choose from; check model.libraries in conf/model")
-    if eligible is not None:
-        scores = [s for s in scores if s.library in eligible] or scores
+    unknown = [name for name in rank_by if name != "cv" and name not in RANK_FIGURES]
+    if unknown:
+        raise ContactguardError(f"evaluate.rank_by: unknown {unknown}; use cv or {', '.join(RANK_FIGURES)}")
+    gated = [s for s in scores if s.library in eligible] if eligible is not None else []
+    if gated:
+        scores = gated
+    else:
+        rank_by = ("cv",)
     kinds = {s.select_by for s in scores}
     if len(kinds) > 1:
         raise ContactguardError(
@@ -66,15 +89,57 @@ def choose_winner(
         )
     fit = fit_time_s or {}
     order = {s.library: i for i, s in enumerate(scores)}
+    figures = out_of_fold or {}
+
+    def rank(s: CvScore, name: str) -> float:
+        if name == "cv":
+            return -round(s.mean, 12)
+        value = figures.get(s.library, {}).get(name)
+        return round(float(value), 9) if value is not None and math.isfinite(value) else math.inf
+
     return min(
         scores,
         key=lambda s: (
-            -round(s.mean, 12),
+            *(rank(s, name) for name in rank_by),
             s.std if s.std is not None else math.inf,
             fit.get(s.library, math.inf),
             order[s.library],
         ),
     )
+
+
+RULE_WORDS = {
+    "cv": "the best cross-validated score",
+    "latency_p95_ms": "the shortest out-of-fold p95 detection latency",
+    "latency_median_ms": "the shortest out-of-fold median detection latency",
+    "false_alarms_per_min": "the fewest out-of-fold false alarms a minute",
+    "missed_share": "the fewest out-of-fold missed contacts",
+}
+
+
+def rule_phrase(rank_by: Sequence[str]) -> str:
+    """``evaluate.rank_by`` in words, for the model card."""
+    return ", then ".join(RULE_WORDS[name] for name in rank_by)
+
+
+def rule_reason(rank_by: Sequence[str], cv: CvScore, figures: dict[str, Any]) -> str:
+    """Why the winner won, with its figures: the registry's promotion reason."""
+    parts = []
+    for name in rank_by:
+        if name == "cv":
+            parts.append(f"{RULE_WORDS[name]} ({cv.select_by} {cv.mean:.4f})")
+        else:
+            value = figures.get(name)
+            shown = "not measured" if value is None else (f"{value:.4g} ms" if name.startswith("latency") else f"{value:.4g}")
+            parts.append(f"{RULE_WORDS[name]} ({shown} against the vision labels)")
+    return ", then ".join(parts)
+
+
+def out_of_fold_figures(metadata: dict[str, Any]) -> dict[str, Any]:
+    """A trained model's overall out-of-fold figures, events against the vision
+    labels (:func:`vision_view`; empty when not measured): what ``rank_by`` reads."""
+    oof = (metadata.get("cv") or {}).get("out_of_fold")
+    return vision_view(oof) if oof else {}
 
 
 def _fmt(x: float) -> str:

@@ -25,7 +25,7 @@ from contactguard.evaluation.report import (
     promotion_document,
     summary_metrics_document,
 )
-from contactguard.evaluation.selection import choose_winner, cv_gate_failures, gate_failures, read_cv_score
+from contactguard.evaluation.selection import choose_winner, cv_gate_failures, gate_failures, out_of_fold_figures, read_cv_score
 from contactguard.io import atomic_path, read_json, write_json_atomically, write_text_atomically
 from contactguard.tracking import registry
 from contactguard.tracking.runs import pipeline_label, stage_run
@@ -71,7 +71,11 @@ def main() -> None:
         )
     eligible = {r.library for r in results if not r.cv_failures} if cfg.cv_gates else None
     winner = choose_winner(
-        [r.cv for r in results], {r.library: r.fit_time_s if r.fit_time_s is not None else float("inf") for r in results}, eligible
+        [r.cv for r in results],
+        {r.library: r.fit_time_s if r.fit_time_s is not None else float("inf") for r in results},
+        eligible,
+        cfg.rank_by,
+        {r.library: out_of_fold_figures(r.metadata) for r in results},
     ).library
     if eligible is not None:
         for r in results:
@@ -123,7 +127,7 @@ def main() -> None:
     ) as run:
         client = registry.connect(mlflow.get_tracking_uri())
         register_results(params.mlflow, client, results, models, unseen, figures=timelines)
-        decision = decide(client, name, results, winner, cfg.promote, experiment_name(), run.info.run_id)
+        decision = decide(client, name, results, winner, cfg.promote, experiment_name(), run.info.run_id, cfg.rank_by)
         doc = metrics_document(results, decision, labels)
         write_json_atomically(doc, paths.METRICS)
         write_json_atomically(summary_metrics_document(doc, decision), paths.SUMMARY_METRICS)
