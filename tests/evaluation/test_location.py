@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 
 from contactguard.evaluation.config import EvaluateConfig
-from contactguard.evaluation.location import error_by_arc_length, evaluate_targets
+from contactguard.evaluation.location import error_by_arc_length, evaluate_targets, multiset_percentile
 
 
 def _table() -> pd.DataFrame:
@@ -56,3 +56,20 @@ def test_error_by_arc_length_bins_the_true_location() -> None:
     by_lo = {b["s_lo_mm"]: b for b in bins}
     assert set(by_lo) == {10.0, 20.0, 30.0, 32.5}
     assert abs(by_lo[30.0]["median_abs_mm"] - 2.0) < 1e-9 and abs(by_lo[20.0]["median_abs_mm"] - 0.1) < 1e-9
+
+
+def test_the_event_bootstrap_reads_each_draw_as_numpy_reads_the_concatenated_draw() -> None:
+    # given contact events of different lengths, with tied values, drawn with replacement
+    rng = np.random.default_rng(0)
+    for trial in range(500):
+        sizes = rng.integers(1, 40, rng.integers(2, 20))
+        events = [np.round(np.abs(rng.normal(size=n)) * 10, trial % 3) for n in sizes]
+        pick = rng.integers(0, len(sizes), len(sizes))
+        values = np.concatenate(events)
+        event = np.repeat(np.arange(len(sizes)), sizes)
+        order = np.argsort(values, kind="stable")
+        cumulative = np.cumsum(np.bincount(pick, minlength=len(sizes))[event[order]])
+        draw = np.concatenate([events[i] for i in pick])
+        # then the percentile read off the samples sorted once equals numpy's of the draw, to the bit
+        for q in (0.0, 2.5, 50.0, 90.0, 97.5, 100.0):
+            assert multiset_percentile(values[order], cumulative, q) == np.percentile(draw, q)

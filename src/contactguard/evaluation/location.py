@@ -40,22 +40,46 @@ def _events(session: np.ndarray, inside: np.ndarray) -> np.ndarray:
 
 def _event_bootstrap(values: np.ndarray, events: np.ndarray, q: float, cfg: IntervalsConfig) -> list[float] | None:
     """Percentile-bootstrap interval of the ``q``-th percentile of ``values``,
-    resampling whole events."""
+    resampling whole events.
+
+    A draw is every sample of each picked event, as often as it was picked;
+    its percentile is read off the samples sorted once, each counted as often
+    as its event was drawn (:func:`multiset_percentile`: ``np.percentile`` of
+    the concatenated draw to the bit, without building it)."""
     uniq, inv = np.unique(events, return_inverse=True)
     if uniq.size < 2:
         return None
-    order = np.argsort(inv, kind="stable")
-    bounds = np.r_[0, np.cumsum(np.bincount(inv))]
-    v = values[order]
+    v = np.asarray(values, np.float64)
+    order = np.argsort(v, kind="stable")
+    sorted_v, sorted_event = v[order], inv[order]
     rng = np.random.default_rng(cfg.seed)
-    n_resamples = min(cfg.n_resamples, 1000)  # each draw concatenates events; 1000 keeps it fast
+    n_resamples = min(cfg.n_resamples, 1000)  # kept from when each draw was concatenated: the same draws
     stats = np.empty(n_resamples)
     for b in range(n_resamples):
         pick = rng.integers(0, uniq.size, uniq.size)
-        stats[b] = np.percentile(np.concatenate([v[bounds[i] : bounds[i + 1]] for i in pick]), q)
+        counts = np.bincount(pick, minlength=uniq.size)
+        stats[b] = multiset_percentile(sorted_v, np.cumsum(counts[sorted_event]), q)
     alpha = 1 - LEVEL
     lo, hi = np.percentile(stats, [100 * alpha / 2, 100 * (1 - alpha / 2)])
     return [float(lo), float(hi)]
+
+
+def multiset_percentile(sorted_values: np.ndarray, cumulative_counts: np.ndarray, q: float) -> float:
+    """``np.percentile(x, q)`` (linear interpolation) of the multiset that holds
+    ``sorted_values[i]`` as often as ``cumulative_counts`` grows at ``i``
+    (values ascending, float64), computed as numpy computes it: the virtual
+    index (n - 1)·q/100 between two order statistics, and numpy's lerp."""
+    n = int(cumulative_counts[-1])
+    virtual = (n - 1) * np.true_divide(q, 100)
+    if virtual >= n - 1:
+        return float(sorted_values[np.searchsorted(cumulative_counts, n - 1, side="right")])
+    previous = np.floor(virtual)
+    k = int(previous)
+    a = sorted_values[np.searchsorted(cumulative_counts, k, side="right")]
+    b = sorted_values[np.searchsorted(cumulative_counts, k + 1, side="right")]
+    gamma = virtual - previous
+    diff = b - a
+    return float(b - diff * (1 - gamma) if gamma >= 0.5 else a + diff * gamma)
 
 
 def _summary(err: np.ndarray, events: np.ndarray, cfg: IntervalsConfig, unit: str, scale: float | None = None) -> dict[str, Any]:
