@@ -52,9 +52,16 @@ def read_cv_score(path: str | Path, library: str) -> CvScore:
     return CvScore(library, str(select_by), mean, float(std) if std is not None else None, report)
 
 
-# what the eligible libraries may be ranked by besides "cv" (the cross-validated
-# score, highest first): out-of-fold event figures, lowest first
-RANK_FIGURES = ("latency_p95_ms", "latency_median_ms", "false_alarms_per_min", "missed_share")
+# what the eligible libraries may be ranked by, in words: "cv" (the
+# cross-validated score, highest first), then out-of-fold event figures (lowest first)
+RULE_WORDS = {
+    "cv": "the best cross-validated score",
+    "latency_p95_ms": "the shortest out-of-fold p95 detection latency",
+    "latency_median_ms": "the shortest out-of-fold median detection latency",
+    "false_alarms_per_min": "the fewest out-of-fold false alarms a minute",
+    "missed_share": "the fewest out-of-fold missed contacts",
+}
+RANK_FIGURES = tuple(name for name in RULE_WORDS if name != "cv")
 
 
 def choose_winner(
@@ -106,15 +113,6 @@ def choose_winner(
             order[s.library],
         ),
     )
-
-
-RULE_WORDS = {
-    "cv": "the best cross-validated score",
-    "latency_p95_ms": "the shortest out-of-fold p95 detection latency",
-    "latency_median_ms": "the shortest out-of-fold median detection latency",
-    "false_alarms_per_min": "the fewest out-of-fold false alarms a minute",
-    "missed_share": "the fewest out-of-fold missed contacts",
-}
 
 
 def rule_phrase(rank_by: Sequence[str]) -> str:
