@@ -134,11 +134,10 @@ def replays_motors(needs: bool, takes: bool, session: Any) -> bool:
     return takes and (needs or (session.motors is not None and not session.motors.empty))
 
 
-
 @njit(cache=True)
 def _cable_columns(w, inv_ref, m, free, log_w, out, j):  # noqa: ANN001, ANN202 (numba types)
     """dataset.actuation.cable_residuals for one sample, in one call: the
-    bending vectors ``1e6 ln(w / ref) @ m`` less the cables' share ``free``,
+    bending vectors ``ln(w / ref) @ m`` (ppm: ``m`` carries the 1e6) less the cables' share ``free``,
     into ``out[j:]`` as residuals, their profile (over the norm + 1 ppm) and the norm."""
     c, b = m.shape
     for i in range(c):
