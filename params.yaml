@@ -360,6 +360,7 @@ runner:
     lsl_name: contactguard-fbg
     max_clock_jump_s: 2.0
     busy_poll_s: 0.0
+    motor_poll_s: 0.0005
   osc:
     host: 127.0.0.1
     port: 9001

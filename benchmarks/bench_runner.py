@@ -378,19 +378,20 @@ def _parts(parts: dict[str, list[int]], states: np.ndarray | None = None) -> dic
 
 def stream(
     model: Any, values: np.ndarray, rate_hz: float, duration_s: float, malformed: float, kernel: bool | None = None, split: bool = False,
-    busy_poll_s: float = 0.0, pin: bool = True, motor_states: np.ndarray | None = None,
+    busy_poll_s: float = 0.0, pin: bool = True, motor_states: np.ndarray | None = None, motor_poll_s: float | None = None,
 ) -> dict[str, Any]:
     """Stream ``values`` ((n, C) nm, cycled) at ``rate_hz`` from a sender
     process through a runner with ``model`` (a ModelArtifact) to a receiver
     process; ``motor_states`` (n, 2M), for a model that reads the motor state:
-    one motor packet before each sample."""
+    one motor packet before each sample; ``motor_poll_s`` None: the runner's default."""
     from contactguard.online.config import RunnerConfig
     from contactguard.online.osc import OscOut
     from contactguard.online.runner import Detector, Runner, build_detector
     from contactguard.online.sources import UdpSource
 
     ctx = mp.get_context("spawn")
-    cfg = RunnerConfig(model_uri="bench", stream={"busy_poll_s": busy_poll_s})
+    poll = {"busy_poll_s": busy_poll_s} | ({} if motor_poll_s is None else {"motor_poll_s": motor_poll_s})
+    cfg = RunnerConfig(model_uri="bench", stream=poll)
     channels = model.channel_names
     detector, notes = build_detector(model, cfg)
     if kernel is not None:
@@ -446,6 +447,8 @@ def stream(
     return {
         "rate_hz": rate_hz,
         "duration_s": duration_s,
+        "busy_poll_s": cfg.stream.busy_poll_s,
+        "motor_poll_s": cfg.stream.motor_poll_s,
         "sent": snd_res["sent"],
         "malformed_sent": snd_res["malformed_sent"],
         "implausible_sent": snd_res["implausible_sent"],
@@ -594,16 +597,22 @@ def main(argv: list[str]) -> int:
         pipeline = pipeline_model(args.pipeline_model)
         rounds = []
         for _ in range(args.repeat):
-            for busy, suffix in ((0.0, ""), (BUSY_POLL_S, "_busy_poll")):
-                split = stream(model, w, args.rate, args.duration, args.malformed, split=True, busy_poll_s=busy)
-                extra[f"stream_parts_timed{suffix}"] = {"busy_poll_s": busy, **{k: split[k] for k in keys}}
-                print(f"parts inside the loop{suffix}", extra[f"stream_parts_timed{suffix}"], flush=True)
+            # the pipeline's model blocking also without the poll after each motor state
+            # (runner.stream.motor_poll_s 0: "_no_motor_poll"), side by side with the default
+            for busy, motor_poll, suffix in ((0.0, 0.0, "_no_motor_poll"), (0.0, None, ""), (BUSY_POLL_S, None, "_busy_poll")):
+                if motor_poll is None:
+                    split = stream(model, w, args.rate, args.duration, args.malformed, split=True, busy_poll_s=busy)
+                    extra[f"stream_parts_timed{suffix}"] = {"busy_poll_s": busy, **{k: split[k] for k in keys}}
+                    print(f"parts inside the loop{suffix}", extra[f"stream_parts_timed{suffix}"], flush=True)
                 if pipeline is not None:
                     folder, model_p, values_p, what, states_p = pipeline
-                    run = stream(model_p, values_p, args.rate, args.duration, args.malformed, split=True, busy_poll_s=busy, motor_states=states_p)
+                    run = stream(
+                        model_p, values_p, args.rate, args.duration, args.malformed, split=True, busy_poll_s=busy,
+                        motor_states=states_p, motor_poll_s=motor_poll,
+                    )
                     extra[f"pipeline_model_stream{suffix}"] = {
                         "model": str(folder), "recording": what, **_describe(model_p), "busy_poll_s": busy,
-                        **{k: run[k] for k in (*keys, "predictor", "notes")},
+                        "motor_poll_s": run["motor_poll_s"], **{k: run[k] for k in (*keys, "predictor", "notes")},
                     }
                     print(f"the pipeline's model inside the loop{suffix}", extra[f"pipeline_model_stream{suffix}"], flush=True)
             rounds.append({k: _p99s(v) for k, v in extra.items() if k.startswith(("stream_parts_timed", "pipeline_model_stream"))})

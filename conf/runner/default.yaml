@@ -28,6 +28,9 @@ stream:
   # live sources: poll without blocking for up to this long before blocking (0: block);
   # keeps the core and caches warm between samples at the cost of that core (docs/online.md)
   busy_poll_s: 0.0
+  # live sources, after a motor state: poll for up to this long for the FBG sample
+  # that follows it, instead of sleeping the few microseconds between them (0: block)
+  motor_poll_s: 0.0005
 osc:
   host: 127.0.0.1
   port: 9001

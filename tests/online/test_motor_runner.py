@@ -166,7 +166,10 @@ def _live_runner(model: Any, cfg: RunnerConfig, out_port: int) -> tuple[Any, Any
     return Runner(detector, src, OscOut("127.0.0.1", out_port), cfg, trace=True), src
 
 
-def test_live_udp_with_motor_packets_gives_batch_probabilities_on_alignss_samples(actuated: dict[str, Any]) -> None:
+# motor_poll_s: after a motor state the runner polls for the sample that follows
+# instead of blocking; it must hear the same samples and give the same probabilities
+@pytest.mark.parametrize("motor_poll_s", [0.0, 0.0005])
+def test_live_udp_with_motor_packets_gives_batch_probabilities_on_alignss_samples(actuated: dict[str, Any], motor_poll_s: float) -> None:
     import socket
     import threading
     import time
@@ -175,7 +178,7 @@ def test_live_udp_with_motor_packets_gives_batch_probabilities_on_alignss_sample
 
     model = load_model(str(actuated["folder"]))
     receiver = Receiver()
-    cfg = RunnerConfig(model_uri="unused", sensor_timeout_s=5.0)
+    cfg = RunnerConfig(model_uri="unused", sensor_timeout_s=5.0, stream={"motor_poll_s": motor_poll_s})
     runner, src = _live_runner(model, cfg, receiver.port)
     packets = _packets(actuated["recording"])
     th = threading.Thread(target=runner.run, kwargs={"duration_s": 30.0}, daemon=True)
@@ -211,7 +214,9 @@ def test_live_udp_with_motor_packets_gives_batch_probabilities_on_alignss_sample
     assert np.abs(runner.detector.features - offline[columns].to_numpy()[-1]).max() <= 1e-9
 
 
-def test_a_live_motor_stream_that_stops_reports_the_sensor_lost(actuated: dict[str, Any]) -> None:
+# a poll after each motor state longer than the sensor timeout must not delay the watchdog
+@pytest.mark.parametrize("motor_poll_s", [0.0005, 0.5])
+def test_a_live_motor_stream_that_stops_reports_the_sensor_lost(actuated: dict[str, Any], motor_poll_s: float) -> None:
     import socket
     import threading
     import time
@@ -221,7 +226,7 @@ def test_a_live_motor_stream_that_stops_reports_the_sensor_lost(actuated: dict[s
 
     model = load_model(str(actuated["folder"]))
     receiver = Receiver()
-    cfg = RunnerConfig(model_uri="unused", sensor_timeout_s=0.1)
+    cfg = RunnerConfig(model_uri="unused", sensor_timeout_s=0.1, stream={"motor_poll_s": motor_poll_s})
     runner, src = _live_runner(model, cfg, receiver.port)
     th = threading.Thread(target=runner.run, kwargs={"duration_s": 10.0}, daemon=True)
     th.start()

@@ -63,6 +63,11 @@ class StreamConfig(Section):
     # cost of that core: set it a little above the sample period on a rig PC
     # with a core to spare, e.g. 0.002 at 1 kHz
     busy_poll_s: float = Field(default=0.0, ge=0, le=1.0)
+    # a live source, after a motor state: poll without blocking for up to this
+    # long for the FBG sample that follows it (a bridge sends the two back to
+    # back), so the core does not go to sleep for the few microseconds between
+    # them and wake cold for the sample (0: block as after any other packet)
+    motor_poll_s: float = Field(default=0.0005, ge=0, le=1.0)
 
     @field_validator("allow_from")
     @classmethod

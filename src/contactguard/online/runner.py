@@ -339,6 +339,7 @@ class Runner:
         self.status_ns = int(cfg.status_repeat_s * 1e9)
         self.fault_after = cfg.plausibility.fault_after_samples
         self.busy_poll_ns = int(cfg.stream.busy_poll_s * 1e9)
+        self.motor_poll_ns = int(cfg.stream.motor_poll_s * 1e9)
         self.trace = trace
         self.trace_t: list[int] = []
         self.trace_p: list[float] = []
@@ -396,6 +397,8 @@ class Runner:
         push_motor = det.motors.push if det.motors is not None else None
         # a replay is its own clock: only a live source is polled
         spin_ns = self.busy_poll_ns if live else 0
+        motor_poll_ns = self.motor_poll_ns if live else 0
+        motor_poll_end = 0  # after a motor state: poll until then for the sample that follows it
         stats = self.stats
         start = self._start_ns = clock()
         end = start + int(duration_s * 1e9) if duration_s is not None else None
@@ -440,9 +443,11 @@ class Runner:
                             on_update(0.0, bool(state), False)
                     elif lost_at < deadline:
                         deadline = lost_at
-                if spin_ns:
+                if spin_ns or motor_poll_end > now:
                     # poll without blocking until spin_end, then block for what is left of the wait
-                    spin_end = now + spin_ns if now + spin_ns < deadline else deadline
+                    spin_end = now + spin_ns if now + spin_ns > motor_poll_end else motor_poll_end
+                    if spin_end > deadline:
+                        spin_end = deadline
                     r = receive(0.0)
                     while not r and clock() < spin_end:
                         r = receive(0.0)
@@ -516,6 +521,8 @@ class Runner:
                         stats.motor_states += 1
                     else:
                         stats.motor_states_stale += 1
+                    if motor_poll_ns:
+                        motor_poll_end = clock() + motor_poll_ns
                 elif r < 0:
                     stats.ended = "end of stream"
                     break
