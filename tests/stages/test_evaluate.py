@@ -14,6 +14,8 @@ from typer.testing import CliRunner
 from contactguard.cli import app
 from contactguard.errors import ContactguardError, RegistryError
 from contactguard.tracking import registry
+from contactguard.evaluation import publish
+from contactguard.evaluation.publish import FIGURE_TAGS
 
 from support.world import LAG_SAMPLES, RATE_HZ, tune_report
 
@@ -78,8 +80,11 @@ def test_winner_becomes_champion_a_failing_winner_only_candidate(
     assert champion == str(good["version"]) == str(metrics["registry"]["champion_version"])
     mv = client.get_model_version(NAME, champion)
     tags = mv.tags
-    # a handful of tags a person filters on; the figures are in the description
-    assert set(tags) == set(registry.VERSION_TAGS)
+    # the tags a person filters on, and the headline figures with their intervals
+    assert set(tags) == set(registry.VERSION_TAGS) | {t for t in FIGURE_TAGS if not t.startswith("oof.")}
+    lo, hi = o["false_alarms_per_min_ci95"]
+    assert tags["unseen.false_alarms_per_min"] == f"{o['false_alarms_per_min']:.2f} [{lo:.2f}, {hi:.2f}]"
+    assert client.get_run(tags["evaluate_run"]).data.metrics["unseen.false_alarms_per_min_ci95_hi"] == hi
     assert (tags["library"], tags["gates_passed"], tags["role"], tags["experiment"]) == ("sklearn_gbm", "true", "champion", "workspace")
     assert tags["layout"] == "9 channels, 3 features"
     assert client.get_model_version(NAME, str(noise["version"])).tags["gates_passed"] == "false"
@@ -245,7 +250,13 @@ def test_each_library_run_holds_its_figures_and_a_few_metrics_under_one_pipeline
     overall = metrics["sklearn_gbm"]["overall"]
     assert gbm.data.metrics["unseen.balanced_accuracy"] == pytest.approx(overall["balanced_accuracy"])
     assert gbm.data.metrics["unseen.false_alarms_per_min"] == pytest.approx(overall["false_alarms_per_min"])
-    assert gbm.data.metrics["cv_score"] == pytest.approx(0.90) and len(gbm.data.metrics) <= 10
+    assert gbm.data.metrics["cv_score"] == pytest.approx(0.90)
+    # a few figures, each with its interval's bounds beside it (none for roc_auc and f1)
+    assert {k.removesuffix("_ci95_lo").removesuffix("_ci95_hi") for k in gbm.data.metrics} <= (
+        {f"unseen.{k}" for k in publish.LOGGED} | {"cv_score", "fit_time_s"}
+    )
+    lo, hi = overall["balanced_accuracy_ci95"]
+    assert (gbm.data.metrics["unseen.balanced_accuracy_ci95_lo"], gbm.data.metrics["unseen.balanced_accuracy_ci95_hi"]) == (lo, hi)
     logged = json.loads(Path(mlflow.artifacts.download_artifacts(run_id=gbm.info.run_id, artifact_path="metrics.json")).read_text())
     assert logged["overall"]["n_events"] == overall["n_events"] and set(logged["by_kind"]) == {"abs", "gelatin", "hand"}
     # each library's timeline on its own run, the figures comparing the libraries on the parent

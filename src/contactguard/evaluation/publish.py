@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pandas as pd
 
-from contactguard.evaluation.intervals import interval
+from contactguard.evaluation.intervals import flat_bounds, interval, with_interval
 from contactguard.evaluation.report import Decision, LibraryResult
 from contactguard.evaluation.selection import out_of_fold_figures, rule_reason
 from contactguard.tracking import registry
@@ -45,6 +45,9 @@ DESCRIBED = (
     ("latency_p95_ms", "latency p95, ms", ".0f"),
 )
 WORKSPACE = "workspace"  # the experiment tag of a version a plain dvc repro trained
+#: a version's figure tags: "unseen.<key>" and "oof.<key>" of DESCRIBED, each
+#: "value [lo, hi]" (its 95 % interval), readable in the registry's version list
+FIGURE_TAGS = tuple(f"{where}.{key}" for where in ("unseen", "oof") for key, _, _ in DESCRIBED)
 
 
 def experiment_name() -> str | None:
@@ -92,8 +95,11 @@ LOGGED = (
 
 def run_metrics(r: LibraryResult) -> dict[str, float]:
     """The few metrics of a library's evaluate run: ``unseen.<key>`` of :data:`LOGGED`, the CV score, the fit time."""
-    overall = numeric_metrics(r.evaluation.metrics["overall"])
+    block = r.evaluation.metrics["overall"]
+    overall = numeric_metrics(block)
     out = {f"unseen.{k}": overall[k] for k in LOGGED if k in overall} | {"cv_score": float(r.cv.mean)}
+    # each figure's 95 % interval beside it: unseen.<key>_ci95_lo / _hi
+    out |= flat_bounds(block, LOGGED, prefix="unseen.")
     fit = r.fit_time_s
     if fit is not None and np.isfinite(fit):
         out["fit_time_s"] = float(fit)
@@ -116,15 +122,23 @@ def log_figures(files: Sequence[Path], library: str | None = None) -> None:
 
 
 def version_tags(r: LibraryResult, commit: str | None, experiment: str | None, evaluate_run: str) -> dict[str, Any]:
-    """The handful of tags a person filters on (:data:`registry.VERSION_TAGS`; the
-    registry adds library, layout, onnx_sha256 and data_hash)."""
-    return {
+    """The tags a person filters on (:data:`registry.VERSION_TAGS`; the registry adds
+    library, layout, onnx_sha256 and data_hash), and the headline figures with their
+    95 % intervals (:data:`FIGURE_TAGS`: on the unseen sessions and out of fold)."""
+    tags = {
         "experiment": experiment or WORKSPACE,
         "git_commit": commit or "unknown",
         "gates_passed": "true" if not r.failures else "false",
         registry.ROLE: "evaluated",  # decide() names the winner's role
         "evaluate_run": evaluate_run,
     }
+    oof = (r.metadata.get("cv") or {}).get("out_of_fold") or {}
+    for where, block in (("unseen", r.evaluation.metrics["overall"]), ("oof", oof)):
+        for key, _, fmt in DESCRIBED:
+            text = with_interval(block, key, fmt)
+            if text is not None:
+                tags[f"{where}.{key}"] = text
+    return tags
 
 
 def version_description(

@@ -6,10 +6,11 @@ logged with ``mlflow.onnx.log_model(name=..., signature=..., input_example=...,
 metadata=<metadata.json>)``, in the train stage's run of its library when that
 run is in this store (so the training run lists the version under
 "Registered models"), else in the evaluate stage's child run. A version
-carries only the tags a person filters on (:data:`VERSION_TAGS`); its figures
-with their intervals, thresholds and data hash are its description
-(markdown), and every figure is a metric of the evaluate run named by its
-``evaluate_run`` tag.
+carries the tags a person filters on (:data:`VERSION_TAGS`) and its headline
+figures, each with its 95 % interval (``unseen.<figure>``, ``oof.<figure>``:
+``contactguard.evaluation.publish.FIGURE_TAGS``); its full table of figures,
+thresholds and data hash is its description (markdown), and every figure is
+a metric of the evaluate run named by its ``evaluate_run`` tag.
 
 History is kept twice, so that neither a tag overwrite nor a hand edit in
 the MLflow UI loses it:
