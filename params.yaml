@@ -264,6 +264,7 @@ model:
     fit_max_rows: 10000
     group_folds: 3
     select_by: mean_abs
+    force_transform: sqrt
 tune:
   backend: local
   dask_address: ''

@@ -34,3 +34,7 @@ regression:
   fit_max_rows: 10000   # the final fit: a seeded subset of at most this many contact rows
   group_folds: 3
   select_by: mean_abs
+  # sqrt: the force regressor fits the force's square root (its errors grow with
+  # it) and gives back the square of its clipped sum; chosen out of fold on the
+  # offline contacts, every library and depth (docs/training.md); none: the force
+  force_transform: sqrt

@@ -190,3 +190,15 @@ def test_many_fast_rounds_on_nearly_separable_data_do_not_diverge(library: str) 
     learner = build(library, knobs, seed=0, n_threads=1).fit(X[::2], y[::2])
     accuracy = np.mean((learner.predict_proba(X[1::2]) >= 0.5) == y[1::2])
     assert accuracy > 0.95
+
+
+def test_a_square_root_target_refuses_a_negative_label_in_one_line() -> None:
+    from contactguard.learners.base import Knobs
+    from contactguard.learners.regressor import Regressor
+
+    X = np.random.default_rng(0).normal(size=(50, 3))
+    y = np.abs(X[:, 0])
+    y[7] = -0.25
+    with pytest.raises(ModelError, match=r"labels >= 0, row 7 is -0.25; .*force_transform: none") as err:
+        Regressor("lightgbm", Knobs(n_estimators=5, max_depth=2, learning_rate=0.3), transform="sqrt").fit(X, y)
+    assert "\n" not in str(err.value)

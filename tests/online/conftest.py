@@ -113,7 +113,8 @@ def located_model(tiny_model: TinyModel, tmp_path_factory: pytest.TempPathFactor
     z = (x[:, 0] - x[:, 0].mean()) / x[:, 0].std()
     knobs = Knobs(n_estimators=40, max_depth=3, learning_rate=0.3)
     loc = Regressor("sklearn_gbm", knobs).fit(x, 20.0 + 8.0 * np.tanh(z)).to_onnx("location")
-    force = Regressor("sklearn_gbm", knobs).fit(x, 0.5 + 0.4 * np.tanh(z)).to_onnx("force")
+    # the force as the pipeline fits it by default: its square root (model.regression.force_transform)
+    force = Regressor("sklearn_gbm", knobs, transform="sqrt").fit(x, 0.5 + 0.4 * np.tanh(z)).to_onnx("force")
     merged = merge_outputs(onnx.load_from_string(tiny_model.onnx_bytes), {"location": loc, "force": force}).SerializeToString()
     targets = {"location": {"unit": "mm", "label": "label_s_mm"}, "force": {"unit": "N", "label": "gt_force_n"}}
     folder = write_model_folder(

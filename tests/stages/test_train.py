@@ -180,6 +180,12 @@ def test_location_and_force_regressors_travel_inside_the_classifiers_onnx(projec
     s_mm = onnx_values(art.onnx_bytes, offline.X[contact], "location")
     # the synthetic contacts sit at 12 or 22 mm: the model tells them apart
     assert np.median(np.abs(s_mm - offline.targets["label_s_mm"][contact])) < 2.0
+    # the force is fitted as its square root by default: never negative, and the
+    # graph squares the trees' clipped sum as the native model does
+    force = meta["targets"]["force"]
+    assert (loc["transform"], force["transform"]) == ("none", "sqrt") and force["onnx_max_abs_diff"] <= force["onnx_parity_atol"]
+    f_n = onnx_values(art.onnx_bytes, offline.X_targets, "force")
+    assert (f_n >= 0).all()
     # and the classifier in the same graph is the one the metadata describes
     np.testing.assert_allclose(art.probabilities(pd.DataFrame(offline.X, columns=offline.feature_columns)),
                                training.load_native(paths.model_dir("lightgbm")).predict_proba(offline.X), atol=1e-5)

@@ -199,3 +199,51 @@ def test_an_onnx_file_onnx_runtime_refuses_is_one_line_naming_the_file(registry_
         artifact.load(f"models:/{NAME}/{reg.version}", registry_uri)
     msg = _one_line(err)
     assert f"model {NAME} version {reg.version} (model.onnx)" in msg and "ONNX Runtime refuses it" in msg and "NoSuchOp" in msg
+
+
+def test_a_model_whose_regressors_read_inputs_of_their_own_registers_without_its_training_run(
+    registry_uri: str, tmp_path: Path, features: np.ndarray
+) -> None:
+    """A model trained in another store (no training run here to register from)
+    is logged by the evaluate stage with an example of its whole input: the
+    classifier's features, then the columns only its regressors read."""
+    import pandas as pd
+    from skl2onnx import to_onnx
+    from skl2onnx.common.data_types import FloatTensorType
+    from sklearn.ensemble import GradientBoostingClassifier
+
+    from contactguard.artifact import ModelMetadata, write_model
+    from contactguard.evaluation.publish import input_example
+    from contactguard.learners.base import Knobs
+    from contactguard.learners.regressor import Regressor, merge_outputs, onnx_values
+
+    # given: a classifier on 4 features and a force regressor on those and a fifth column
+    x = features
+    extra = np.abs(x[:, :1]) + 0.1
+    clf = GradientBoostingClassifier(n_estimators=10, max_depth=2, random_state=0).fit(x, (x[:, 0] > 0).astype(int))
+    onx = to_onnx(clf, initial_types=[("input", FloatTensorType([None, 4]))], options={id(clf): {"zipmap": False}}, target_opset={"": 17, "ai.onnx.ml": 3})
+    wide = np.hstack([x, extra]).astype(np.float32)
+    force = Regressor("sklearn_gbm", Knobs(n_estimators=10, max_depth=2, learning_rate=0.3), transform="sqrt").fit(wide, 2.0 * extra[:, 0])
+    merged = merge_outputs(onx, {"force": force.to_onnx("force")})
+    columns = [f"x{i}" for i in range(4)]
+    meta = ModelMetadata(
+        library="sklearn_gbm", feature_columns=columns, regressor_columns=["cable"], channel_names=["f0_n0", "f1_n0", "f2_n0"],
+        features={"kind": "raw"}, params={"n_estimators": 10}, data_hash="e" * 16, fit_time_s=0.5,
+        thresholds={"on": 0.6, "off": 0.4, "min_hold_s": 0.25}, targets={"force": {"unit": "N", "label": "gt_force_n"}},
+    )
+    d = tmp_path / "elsewhere" / "sklearn_gbm"
+    write_model(d, merged.SerializeToString(), meta)
+    table = pd.DataFrame(wide, columns=[*columns, "cable"])
+    table.loc[0, "cable"] = np.nan  # a sample without a motor state: not an example
+
+    # when: the evaluate stage's example, and registration with no training run in the store
+    model = artifact.load(d)
+    example = input_example(table, model)
+    cfg = MlflowConfig(tracking_uri=registry_uri, experiment="registry-test", registered_model=NAME)
+    with stage_run(cfg, "evaluate"):
+        reg = registry.register_trained(registry.connect(registry_uri), NAME, model, example, {})
+
+    # then: five whole rows, and the registered version computes the force as the folder does
+    np.testing.assert_array_equal(example, wide[1:6])
+    fetched = artifact.load(f"models:/{NAME}/{reg.version}", registry_uri)
+    np.testing.assert_allclose(onnx_values(fetched.onnx_bytes, wide, "force"), force.predict(wide), atol=1e-3)

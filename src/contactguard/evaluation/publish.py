@@ -121,6 +121,15 @@ def log_figures(files: Sequence[Path], library: str | None = None) -> None:
 
 
 
+def input_example(table: pd.DataFrame, model: ModelArtifact, n: int = 5) -> np.ndarray:
+    """The first ``n`` rows of ``table`` with every input of ``model.onnx`` present:
+    its features, then the regressors' own columns (the cable residuals), so
+    that a model logged with it (one trained in another store) is logged with
+    an example of its whole input."""
+    inputs = table[model.input_columns].to_numpy(dtype=np.float32)
+    return inputs[np.isfinite(inputs).all(axis=1)][:n]
+
+
 def version_tags(r: LibraryResult, commit: str | None, experiment: str | None, evaluate_run: str) -> dict[str, Any]:
     """The tags a person filters on (:data:`registry.VERSION_TAGS`; the registry adds
     library, layout, onnx_sha256 and data_hash), and the headline figures with their
@@ -195,7 +204,7 @@ def register_results(
     pipeline = pipeline_label(commit)
     for r in results:
         model = models[r.library]
-        example = unseen[model.feature_columns].head(5).to_numpy(dtype=np.float32)
+        example = input_example(unseen, model)
         with stage_run(
             mlflow_cfg, "evaluate", run_name=f"evaluate-{r.library} · {pipeline}", nested=True, tags={"library": r.library, "run_kind": "library"}
         ) as run:

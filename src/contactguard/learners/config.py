@@ -31,6 +31,10 @@ class RegressionConfig(Section):
     group_folds: int = Field(default=3, ge=0)
     # the configuration with the smallest out-of-fold error by this statistic (mm, N)
     select_by: Literal["mean_abs", "median_abs", "p90_abs"] = "mean_abs"
+    # sqrt: the force regressor fits the square root of the force and gives back
+    # the square of its clipped sum (errors that grow with the force; chosen out
+    # of fold, docs/training.md); none: the force itself
+    force_transform: Literal["none", "sqrt"] = "sqrt"
 
 
 class ModelConfig(Section):

@@ -10,6 +10,12 @@ input "input" [N, F] and one float32 output named for its target [N, 1], split
 thresholds floored to float32 as the classifiers' are (``onnx_export``), so the
 export's values match the native model's within :data:`PARITY_ATOL`.
 
+``transform="sqrt"`` fits the trees to the square root of a non-negative
+target (a force: its errors grow with it) and gives back the square of their
+clipped sum, ``max(sum, 0) ** 2``, natively and in the ONNX graph (the tree
+ensemble, then ``Relu`` and ``Mul`` of that by itself, which the runner's walk
+reproduces: ``online.predictor.parse_regressor``).
+
 :func:`merge_outputs` adds such graphs to the collision classifier's: one
 ``model.onnx``, one sha256, one registered version, so a localiser can never be
 paired with a classifier of another run.
@@ -25,6 +31,8 @@ from contactguard.errors import ModelError
 from contactguard.learners.base import Knobs, as_features
 
 INPUT = "input"
+TRANSFORMS = ("none", "sqrt")
+SQUARE_OPSET = 14  # Relu-14, Mul-14
 # |native - ONNX| allowed, in the target's unit (mm, N): float32 sums of a few
 # hundred leaves of values up to ~35 round at ~1e-5
 PARITY_ATOL = 1e-3
@@ -33,9 +41,12 @@ PARITY_ATOL = 1e-3
 class Regressor:
     """A gradient-boosting regressor of ``library`` on the paper's knobs."""
 
-    def __init__(self, library: str, knobs: Knobs, seed: int = 0, n_threads: int = 1) -> None:
+    def __init__(self, library: str, knobs: Knobs, seed: int = 0, n_threads: int = 1, transform: str = "none") -> None:
         from contactguard.learners import build
 
+        if transform not in TRANSFORMS:
+            raise ModelError(f"{library} regressor: unknown target transform {transform!r}; one of {', '.join(TRANSFORMS)}")
+        self.transform = transform
         self.library = library
         self.knobs = knobs
         self.seed = int(seed)
@@ -60,6 +71,13 @@ class Regressor:
             raise ModelError(f"{self.library} regressor: {len(Xf)} feature rows but {len(yf)} targets")
         if len(yf) < 2 or not np.isfinite(yf).all():
             raise ModelError(f"{self.library} regressor: needs at least 2 rows of finite targets (got {len(yf)})")
+        if self.transform == "sqrt":
+            if (yf < 0).any():
+                raise ModelError(
+                    f"{self.library} regressor: a square-root target needs labels >= 0, row {int(np.argmin(yf))} is "
+                    f"{yf.min():g}; fix the label or set model.regression.force_transform: none"
+                )
+            yf = np.sqrt(yf)
         self.n_features = Xf.shape[1]
         params = self.native_params(Xf.shape[1])
         if self.library == "sklearn_gbm":
@@ -102,7 +120,8 @@ class Regressor:
                 out = self._model.predict(Xf)
         else:
             out = self._model.predict(Xf)
-        return np.asarray(out, dtype=np.float64).ravel()
+        out = np.asarray(out, dtype=np.float64).ravel()
+        return np.maximum(out, 0.0) ** 2 if self.transform == "sqrt" else out
 
     def to_onnx(self, output: str) -> Any:
         """An ``onnx.ModelProto``: "input" float32 [N, F] -> ``output`` float32 [N, 1]."""
@@ -133,7 +152,8 @@ class Regressor:
             model = onnxmltools.convert_lightgbm(
                 floored._float32_thresholds(), initial_types=[(INPUT, FloatTensorType([None, n]))]
             )
-        return _normalise(model, output, self.library)
+        model = _normalise(model, output, self.library)
+        return _square(model, output) if self.transform == "sqrt" else model
 
 
 def _normalise(model: Any, output: str, library: str) -> Any:
@@ -153,6 +173,27 @@ def _normalise(model: Any, output: str, library: str) -> Any:
         raise ModelError(f"{library} regressor: unexpected ONNX outputs {[o.name for o in g.output]}; expected one float tensor")
     _rename_value(model, g.output[0].name, output)
     _set_shape(g.output[0], ["N", 1])
+    return model
+
+
+def _square(model: Any, output: str) -> Any:
+    """``output`` := Relu(the trees' sum) * itself: the square of the clipped
+    sum, in float32 as ONNX Runtime computes it."""
+    from onnx import helper
+
+    from contactguard.learners.onnx_export import _rename_value
+
+    g = model.graph
+    raw, clipped = f"{output}_sqrt", f"{output}_sqrt_clipped"
+    _rename_value(model, output, raw)
+    g.node.append(helper.make_node("Relu", [raw], [clipped], name=f"{output}_clip"))
+    g.node.append(helper.make_node("Mul", [clipped, clipped], [output], name=f"{output}_square"))
+    g.output[0].name = output
+    if not any(o.domain in ("", "ai.onnx") for o in model.opset_import):
+        # a graph of ai.onnx.ml nodes only (onnxmltools' XGBoost): the default
+        # domain at a version whose Relu and Mul are today's (merge_outputs keeps
+        # a classifier's higher one)
+        model.opset_import.append(helper.make_opsetid("", SQUARE_OPSET))
     return model
 
 

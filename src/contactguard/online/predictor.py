@@ -124,6 +124,9 @@ class Forest:
     base: float
     logistic: bool
     n_features: int
+    # a regressor whose output is the square of its clipped sum (a square-root
+    # target, ``learners.regressor``): max(score, 0) ** 2, in float32
+    square: bool = False
 
 
 def parse_forest(onnx_bytes: bytes) -> Forest:
@@ -163,14 +166,17 @@ def parse_forest(onnx_bytes: bytes) -> Forest:
 
 def parse_regressor(onnx_bytes: bytes, output: str) -> Forest:
     """The ``TreeEnsembleRegressor`` whose single target is the graph output
-    ``output`` (through Identity nodes), as ``learners.regressor`` exports and
-    merges it; raises :class:`Unavailable` for anything else."""
+    ``output`` (through Identity nodes), or whose clipped square it is
+    (``Mul(Relu(t), Relu(t))``: a square-root target, ``Forest.square``), as
+    ``learners.regressor`` exports and merges it; raises :class:`Unavailable`
+    for anything else."""
     import onnx
     from onnx import helper
 
     model = onnx.load_from_string(onnx_bytes)
     g = model.graph
-    source = _source_of(g, output, "TreeEnsembleRegressor")
+    squared = _square_of(g, output)
+    source = _source_of(g, output if squared is None else squared, "TreeEnsembleRegressor")
     node = next((n for n in g.node if n.op_type == "TreeEnsembleRegressor" and source in n.output), None)
     if node is None:
         raise Unavailable(f"output {output!r} is not a TreeEnsembleRegressor's passed through unchanged")
@@ -190,7 +196,19 @@ def parse_regressor(onnx_bytes: bytes, output: str) -> Forest:
         raise Unavailable(f"{len(base_values)} base values")
     a["class_treeids"], a["class_nodeids"], a["class_weights"] = a["target_treeids"], a["target_nodeids"], a["target_weights"]
     forest = _forest(a, g)
-    return dataclasses.replace(forest, base=float(base_values[0]), logistic=False)
+    return dataclasses.replace(forest, base=float(base_values[0]), logistic=False, square=squared is not None)
+
+
+def _square_of(g, name: str) -> str | None:  # noqa: ANN001 (onnx GraphProto)
+    """``t`` where ``name`` = Mul(r, r) and r = Relu(t); None for any other graph."""
+    producer = {out: n for n in g.node for out in n.output}
+    mul = producer.get(name)
+    if mul is None or mul.op_type != "Mul" or len(mul.input) != 2 or mul.input[0] != mul.input[1]:
+        return None
+    relu = producer.get(mul.input[0])
+    if relu is None or relu.op_type != "Relu":
+        return None
+    return str(relu.input[0])
 
 
 def _forest(a: dict, g) -> Forest:  # noqa: ANN001 (onnx GraphProto)
@@ -383,9 +401,23 @@ class OrtOutput:
         return float(self.session.run(self._names, {self._in: self.x.reshape(1, -1)})[0].reshape(-1)[0])
 
 
+class SquaredOutput:
+    """A regressor walk whose output is the square of its clipped sum, as the
+    graph's ``Relu`` and ``Mul`` compute it: in float32."""
+
+    def __init__(self, walk: RegressorCompleteWalk | RegressorWalk) -> None:
+        self.walk = walk
+        self.name = f"{walk.name}, squared"
+        self.x = walk.x
+
+    def predict(self) -> float:
+        v = self.walk.predict()  # a float32 value: its square is exact in float64
+        return float(np.float32(v * v)) if v > 0.0 else 0.0  # rounded once, as float32's Mul rounds
+
+
 def select_regressor(
     onnx_bytes: bytes, output: str, x: np.ndarray
-) -> tuple[RegressorCompleteWalk | RegressorWalk | OrtOutput, str]:
+) -> tuple[RegressorCompleteWalk | RegressorWalk | SquaredOutput | OrtOutput, str]:
     """The first numba walk of ``output`` (complete trees, then node by node)
     that reproduces ONNX Runtime on probe inputs (within 1e-6 of the value's
     magnitude, float32 rounding), else ONNX Runtime; and a note saying which."""
@@ -403,6 +435,8 @@ def select_regressor(
         except Unavailable as why:
             reasons.append(f"{make.name}: {why}")
             continue
+        if forest.square:
+            walk = SquaredOutput(walk)
         worst = 0.0
         for row in rows:
             x[:] = row

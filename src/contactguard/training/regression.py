@@ -6,7 +6,9 @@ arc length (``label_s_mm``: what a lab has, never the simulator's truth), the
 force regressor the recording's force topic (``gt_force_n``; no force label in
 the dataset, no force model). Which configuration: the smallest out-of-fold
 error (``model.regression.select_by``) of a small grid, by GroupKFold over
-placements on a seeded subset of at most ``max_rows`` contact rows; then one
+placements on a seeded subset of at most ``max_rows`` contact rows (the force
+regressor fits the force's square root, ``model.regression.force_transform``,
+its errors measured on the force itself); then one
 fit on at most ``fit_max_rows`` of them, exported to ONNX and checked against the native
 model (``learners.regressor.check_parity``). The exports join the
 classifier's ``model.onnx`` (``merge_outputs``) in ``fit.fit_model``.
@@ -62,7 +64,15 @@ def grid(cfg: RegressionConfig) -> list[Knobs]:
     ]
 
 
-def out_of_fold(library: str, knobs: Knobs, X: np.ndarray, y: np.ndarray, groups: np.ndarray, cfg: RegressionConfig, seed: int, n_threads: int) -> np.ndarray:
+def transform_of(name: str, cfg: RegressionConfig) -> str:
+    """The target transform of the ``name`` regressor (``learners.regressor.TRANSFORMS``)."""
+    return cfg.force_transform if name == "force" else "none"
+
+
+def out_of_fold(
+    library: str, knobs: Knobs, X: np.ndarray, y: np.ndarray, groups: np.ndarray, cfg: RegressionConfig, seed: int, n_threads: int,
+    transform: str = "none",
+) -> np.ndarray:
     """Each row's prediction from a regressor that did not see its placement."""
     from sklearn.model_selection import GroupKFold, LeaveOneGroupOut
 
@@ -70,7 +80,7 @@ def out_of_fold(library: str, knobs: Knobs, X: np.ndarray, y: np.ndarray, groups
     splitter = LeaveOneGroupOut() if cfg.group_folds == 0 or cfg.group_folds >= n_groups else GroupKFold(n_splits=cfg.group_folds)
     pred = np.full(len(y), np.nan)
     for tr, te in splitter.split(X, y, groups):
-        pred[te] = Regressor(library, knobs, seed=seed, n_threads=n_threads).fit(X[tr], y[tr]).predict(X[te])
+        pred[te] = Regressor(library, knobs, seed=seed, n_threads=n_threads, transform=transform).fit(X[tr], y[tr]).predict(X[te])
     return pred
 
 
@@ -83,17 +93,18 @@ def fit_target(library: str, name: str, data: OfflineData, cfg: RegressionConfig
         return None
     X, y, groups = data.X_targets[rows], data.targets[column][rows], data.groups[rows]  # type: ignore[index]
     sub = sample_rows(len(y), cfg.max_rows, seed)
+    transform = transform_of(name, cfg)
     search = []
     t0 = time.perf_counter()
     for knobs in grid(cfg):
-        pred = out_of_fold(library, knobs, X[sub], y[sub], groups[sub], cfg, seed, n_threads)
+        pred = out_of_fold(library, knobs, X[sub], y[sub], groups[sub], cfg, seed, n_threads, transform)
         search.append({"params": knobs.to_dict(), "label": knobs.label(), "out_of_fold": error_stats(pred - y[sub])})
     search_s = time.perf_counter() - t0
     best = min(search, key=lambda r: r["out_of_fold"][cfg.select_by])
     knobs = Knobs.from_dict(best["params"])
     fit_rows = sample_rows(len(y), cfg.fit_max_rows, seed + 1)
     t0 = time.perf_counter()
-    reg = Regressor(library, knobs, seed=seed, n_threads=n_threads).fit(X[fit_rows], y[fit_rows])
+    reg = Regressor(library, knobs, seed=seed, n_threads=n_threads, transform=transform).fit(X[fit_rows], y[fit_rows])
     fit_s = time.perf_counter() - t0
     model = reg.to_onnx(name)
     max_diff = check_parity(library, name, reg.predict(X), onnx_values(model, X, name))
@@ -101,6 +112,8 @@ def fit_target(library: str, name: str, data: OfflineData, cfg: RegressionConfig
         "output": name,
         "label": column,
         "unit": unit,
+        # sqrt: the trees fit the label's square root, the output is max(their sum, 0) ** 2
+        "transform": transform,
         "trained_on": "offline samples the camera labels a contact, with a finite label",
         "n_train": int(len(fit_rows)),
         "n_contact_rows": int(len(y)),
