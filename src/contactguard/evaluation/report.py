@@ -457,7 +457,7 @@ def model_card(
             f"{_f(lq.get('missed_share'), '.1%')} of true contacts.",
             "",
         ]
-    lines += _location_section(result, results)
+    lines += model_card_location_section(result, results)
     lines += ["## Known limits", "", *(f"- {x}" for x in known_limits(result, cfg, label_quality)), ""]
     return "\n".join(lines)
 
@@ -469,7 +469,7 @@ def _loc_cell(block: dict[str, Any] | None, key: str, fmt: str = ".2f") -> str:
     return f"{block[key]:{fmt}}" + (f" [{ci[0]:{fmt}}, {ci[1]:{fmt}}]" if ci else "")
 
 
-def _location_section(result: LibraryResult, results: list[LibraryResult]) -> list[str]:
+def model_card_location_section(result: LibraryResult, results: list[LibraryResult]) -> list[str]:
     """Where and how hard: the regressors in model.onnx (evaluation.location)."""
     loc = result.evaluation.metrics.get("location")
     if not loc:
@@ -490,8 +490,9 @@ def _location_section(result: LibraryResult, results: list[LibraryResult]) -> li
         "vision labels of the offline contact samples) and, where the recordings label it, the contact force "
         f"(`force`, N); the runner sends both while the state is collision.{inputs} Chosen by grouped CV: "
         + "; ".join(
-            f"{name} `{t.get('params', {}).get('n_estimators')}` trees of depth `{t.get('params', {}).get('max_depth')}`, "
-            f"out-of-fold median |error| {_f((t.get('cv') or {}).get('chosen', {}).get('median_abs'), '.2f')} {t.get('unit')}"
+            f"{name} `{t.get('params', {}).get('n_estimators')}` trees of depth `{t.get('params', {}).get('max_depth')}`"
+            + (" fitted to its square root (the output is the square of their clipped sum)" if t.get("transform") == "sqrt" else "")
+            + f", out-of-fold median |error| {_f((t.get('cv') or {}).get('chosen', {}).get('median_abs'), '.2f')} {t.get('unit')}"
             for name, t in targets.items()
         )
         + ". On the unseen sessions (95 % intervals over contact events in brackets; goals: median 0.7 mm, p90 2 mm, force 10 %):",
