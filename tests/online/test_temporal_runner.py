@@ -22,7 +22,8 @@ from contactguard.online.sources import ReplaySource
 from online.conftest import export_onnx, session, write_model_folder
 from online.test_runner import ingest_filled
 
-SPEC = {"raw": False, "shape": True, "temporal": {"lags_ms": [20, 50, 100]}}
+# the default lags (conf/align): the window spans 250 ms, and restarts after a gap of 500
+SPEC = {"raw": False, "shape": True, "temporal": {"lags_ms": [20, 50, 100, 250]}}
 MS = 1_000_000
 
 
@@ -43,7 +44,7 @@ def _recording_with_losses() -> Any:
     s = session(seed=21, duration_s=10.0, nan_rows=(5, 6, 300))
     fbg = s.fbg
     # dropped: 4 samples (40 ms, the window keeps its segment), then 50 samples
-    # (500 ms, more than twice the largest lag: the window restarts)
+    # (a 510 ms gap, more than twice the largest lag: the window restarts)
     fbg = fbg.drop(index=[*range(150, 154), *range(600, 650)]).reset_index(drop=True)
     s.fbg = fbg
     return s
