@@ -1,5 +1,5 @@
-"""Why sub-sampling collapses at high learning rates in our Table 1 and not in
-the paper's: the rows the search is tuned on.
+"""Sub-sampling's collapse in our Table 1 (not in the paper's) against the rows
+the search is tuned on.
 
 The default tune searches on a seeded subset of ``tune.max_rows`` (4000)
 offline rows, so ``subsample`` 0.2 fits each tree on about 600 of a fold's
@@ -9,7 +9,8 @@ stage-2 cells that collapse in ``reports/tune/sklearn_gbm.md`` (sub-sample
 learning rate 1), at the chosen ``n_estimators``, ``max_depth`` and
 ``max_features`` of ``reports/tune/<library>.json``, with the tune stage's
 shuffled k-fold and seed, on 4000 rows (the tune's own subset, so the first
-row repeats the report's cell) and on more. Offline sessions only.
+row repeats the report's cell) and on more, with each fold's accuracy (a
+collapse is one fold or two, not all). Offline sessions only.
 
 Usage (after ``dvc repro``; about a minute for sklearn's GBM):
     python analysis/subsample_rows.py [--library sklearn_gbm] [--rows 4000 16000 64000] [--out reports/analysis/subsample_rows.json]
@@ -53,9 +54,16 @@ def main(argv: list[str] | None = None) -> int:
             for tr, te in kfold(len(y), params.cv, params.seed).splits:
                 model = build(args.library, knobs, seed=params.seed, n_threads=1).fit(X[tr], y[tr])
                 accs.append(float(np.mean((model.predict_proba(X[te]) >= 0.5) == y[te])))
-            row = {"learning_rate": lr, "subsample": ss, "rows": len(y), "kfold_mean": float(np.mean(accs)), "kfold_std": float(np.std(accs))}
+            row = {
+                "learning_rate": lr, "subsample": ss, "rows": len(y), "kfold_mean": float(np.mean(accs)),
+                "kfold_std": float(np.std(accs)), "kfold_folds": accs,
+            }
             results.append(row)
-            print(f"lr {lr:g}, sub-sample {ss:g}, {len(y)} rows: k-fold {100 * row['kfold_mean']:.1f} % ± {100 * row['kfold_std']:.2f}", flush=True)
+            print(
+                f"lr {lr:g}, sub-sample {ss:g}, {len(y)} rows: k-fold {100 * row['kfold_mean']:.1f} % ± {100 * row['kfold_std']:.2f}"
+                f" (folds {', '.join(f'{100 * a:.1f}' for a in accs)})",
+                flush=True,
+            )
     write_json_atomically({"library": args.library, "params": chosen, "k": params.cv.k, "cells": results}, args.out)
     print(f"wrote {args.out}")
     return 0
