@@ -264,7 +264,11 @@ model:
     fit_max_rows: 10000
     group_folds: 3
     select_by: mean_abs
+    select_rule: one_se
     force_transform: sqrt
+    location_baseline: residual_profile
+    baseline_degree: 3
+    baseline_alpha: 1.0
 tune:
   backend: local
   dask_address: ''

@@ -34,7 +34,19 @@ regression:
   fit_max_rows: 10000   # the final fit: a seeded subset of at most this many contact rows
   group_folds: 3
   select_by: mean_abs
+  # one_se: the simplest configuration (the location's baseline alone, then fewer
+  # trees x depth) within one standard error of the paired per-fold differences
+  # from the smallest error; min: the smallest (docs/training.md)
+  select_rule: one_se
   # sqrt: the force regressor fits the force's square root (its errors grow with
   # it) and gives back the square of its clipped sum; chosen out of fold on the
   # offline contacts, every library and depth (docs/training.md); none: the force
   force_transform: sqrt
+  # residual_profile: the location regressor's trees correct a smooth function
+  # of the cable residuals' profile (a ridge-fitted cubic, learners/baseline.py),
+  # which runs on between the places the offline contacts touched; chosen out of
+  # fold on the offline contacts, every library and depth (docs/training.md);
+  # without cable residuals in the inputs, none; none: the trees alone
+  location_baseline: residual_profile
+  baseline_degree: 3
+  baseline_alpha: 1.0

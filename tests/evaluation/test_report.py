@@ -7,12 +7,12 @@ from types import SimpleNamespace
 from contactguard.evaluation.report import model_card_location_section
 
 
-def _result(force_transform: str) -> SimpleNamespace:
+def _result(force_transform: str, baseline: dict | None = None, trees: bool = True) -> SimpleNamespace:
     block = {"median_abs_mm": 1.9, "median_abs_mm_ci95": [1.6, 2.3], "p90_abs_mm": 6.2, "median_abs_pct": 5.3}
     force = {"median_abs_n": 0.063, "relative": {"median_abs_pct": 9.2}}
     metrics = {"location": {"ground_truth": {"overall": block, "by_kind": {}}, "vision": {"overall": block}, "force": {"overall": force}}}
     targets = {
-        "location": {"unit": "mm", "transform": "none", "params": {"n_estimators": 150, "max_depth": 3}, "cv": {"chosen": {"median_abs": 1.53}}},
+        "location": {"unit": "mm", "transform": "none", "baseline": baseline or {"kind": "none"}, "params": {"n_estimators": 150, "max_depth": 3} if trees else None, "cv": {"chosen": {"median_abs": 1.53}}},
         "force": {"unit": "N", "transform": force_transform, "params": {"n_estimators": 150, "max_depth": 3}, "cv": {"chosen": {"median_abs": 0.10}}},
     }
     return SimpleNamespace(library="sklearn_gbm", evaluation=SimpleNamespace(metrics=metrics), metadata={"targets": targets})
@@ -23,3 +23,13 @@ def test_the_card_says_when_the_force_is_fitted_as_its_square_root() -> None:
     assert "force `150` trees of depth `3` fitted to its square root" in text
     assert "location `150` trees of depth `3`, out-of-fold median |error| 1.53 mm" in text
     assert "square root" not in "\n".join(model_card_location_section(_result("none"), []))
+
+
+def test_the_card_says_when_the_location_corrects_a_profile_baseline() -> None:
+    baseline = {"kind": "residual_profile_polynomial", "degree": 3, "alpha": 1.0, "columns": [35, 36, 37, 38, 39, 40]}
+    text = "\n".join(model_card_location_section(_result("sqrt", baseline), []))
+    assert "location `150` trees of depth `3` correcting a degree-3 polynomial of the cable residuals' profile" in text
+    assert "profile" not in "\n".join(model_card_location_section(_result("sqrt"), []))
+    alone = "\n".join(model_card_location_section(_result("sqrt", baseline, trees=False), []))
+    assert "location a degree-3 polynomial of the cable residuals' profile alone (no trees improved on it out of fold by more than one standard error" in alone
+    assert "location `" not in alone

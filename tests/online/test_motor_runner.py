@@ -265,11 +265,13 @@ def test_a_live_motor_stream_that_stops_reports_the_sensor_lost(actuated: dict[s
 @pytest.fixture(scope="module")
 def localised(actuated: dict[str, Any], tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     """An FBG-only detector whose location regressor also reads the cable
-    residuals (``actuation_for: regressors``), as train ships it: one model.onnx."""
+    residuals (``actuation_for: regressors``) and corrects their profile's
+    baseline, as train ships it: one model.onnx."""
     import onnx
     from sklearn.ensemble import GradientBoostingClassifier
 
     from contactguard.learners.base import Knobs
+    from contactguard.learners.baseline import ProfileBaseline, residual_columns
     from contactguard.learners.regressor import Regressor, merge_outputs
 
     params = load_params(ROOT / "params.yaml")
@@ -288,7 +290,9 @@ def localised(actuated: dict[str, Any], tmp_path_factory: pytest.TempPathFactory
     assert 0 < (~has).sum() < 0.4 * len(has)  # the motor lags and the hole: samples without a motor state
     # a target the residuals tell (the norm), so that a regressor ignoring them would fail the check below
     target = offline["cable_res_norm_ppm"].to_numpy()
-    loc = Regressor("sklearn_gbm", Knobs(n_estimators=40, max_depth=3, learning_rate=0.3)).fit(xr[has], target[has]).to_onnx("location")
+    # with its profile baseline, as train ships the location regressor on the cable residuals
+    baseline = ProfileBaseline(residual_columns(det_cols + reg_cols))
+    loc = Regressor("sklearn_gbm", Knobs(n_estimators=40, max_depth=3, learning_rate=0.3), baseline=baseline).fit(xr[has], target[has]).to_onnx("location")
     merged = merge_outputs(onnx.load_from_string(export_onnx(clf, x.shape[1])), {"location": loc}).SerializeToString()
     folder = write_model_folder(
         tmp_path_factory.mktemp("models") / "sklearn_gbm", clf, merged, meta["channel_names"], meta["features"],
@@ -301,7 +305,9 @@ def localised(actuated: dict[str, Any], tmp_path_factory: pytest.TempPathFactory
 def test_a_localiser_that_reads_the_motor_state_beside_an_fbg_only_detector(localised: dict[str, Any]) -> None:
     model = load_model(str(localised["folder"]))
     assert model.input_columns == model.feature_columns + model.regressor_columns and len(model.regressor_columns) == 13
-    detector, _ = build_detector(model, RunnerConfig(model_uri="unused"))
+    detector, notes = build_detector(model, RunnerConfig(model_uri="unused"))
+    # the numba walk with the baseline, not ONNX Runtime's fallback
+    assert any(n.startswith("regressor location: numba-") and "with its baseline" in n for n in notes), notes
     assert detector.takes_motors and detector.location_needs_motors and not detector.needs_motors
     trace = replay_trace(detector, localised["recording"])
     offline = localised["offline"]

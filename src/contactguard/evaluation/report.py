@@ -469,6 +469,21 @@ def _loc_cell(block: dict[str, Any] | None, key: str, fmt: str = ".2f") -> str:
     return f"{block[key]:{fmt}}" + (f" [{ci[0]:{fmt}}, {ci[1]:{fmt}}]" if ci else "")
 
 
+def _regressor_words(name: str, t: dict[str, Any]) -> str:
+    """What the ``name`` regressor is, from its metadata.json ``targets`` entry."""
+    baseline = t.get("baseline") or {}
+    profile = f"a degree-{baseline.get('degree')} polynomial of the cable residuals' profile"
+    if t.get("params") is None and baseline.get("kind") == "residual_profile_polynomial":
+        return f"{name} {profile} alone (no trees improved on it out of fold by more than one standard error)"
+    params = t.get("params") or {}
+    words = f"{name} `{params.get('n_estimators')}` trees of depth `{params.get('max_depth')}`"
+    if t.get("transform") == "sqrt":
+        words += " fitted to its square root (the output is the square of their clipped sum)"
+    if baseline.get("kind") == "residual_profile_polynomial":
+        words += f" correcting {profile} (the output is their sum plus it)"
+    return words
+
+
 def model_card_location_section(result: LibraryResult, results: list[LibraryResult]) -> list[str]:
     """Where and how hard: the regressors in model.onnx (evaluation.location)."""
     loc = result.evaluation.metrics.get("location")
@@ -490,8 +505,7 @@ def model_card_location_section(result: LibraryResult, results: list[LibraryResu
         "vision labels of the offline contact samples) and, where the recordings label it, the contact force "
         f"(`force`, N); the runner sends both while the state is collision.{inputs} Chosen by grouped CV: "
         + "; ".join(
-            f"{name} `{t.get('params', {}).get('n_estimators')}` trees of depth `{t.get('params', {}).get('max_depth')}`"
-            + (" fitted to its square root (the output is the square of their clipped sum)" if t.get("transform") == "sqrt" else "")
+            _regressor_words(name, t)
             + f", out-of-fold median |error| {_f((t.get('cv') or {}).get('chosen', {}).get('median_abs'), '.2f')} {t.get('unit')}"
             for name, t in targets.items()
         )

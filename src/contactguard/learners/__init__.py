@@ -30,7 +30,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 from contactguard.learners.base import Knobs, Learner  # noqa: E402
 
 # modules of this package that hold no learner (private ones start with "_")
-_NOT_LEARNERS = frozenset({"base", "config", "onnx_export", "regressor"})
+_NOT_LEARNERS = frozenset({"base", "baseline", "config", "onnx_export", "regressor"})
 
 
 LIBRARIES = tuple(

@@ -29,12 +29,24 @@ class RegressionConfig(Section):
     fit_max_rows: int | None = Field(default=10000, ge=100)
     # GroupKFold over placements (0: leave one placement out)
     group_folds: int = Field(default=3, ge=0)
-    # the configuration with the smallest out-of-fold error by this statistic (mm, N)
+    # the out-of-fold error statistic configurations are compared by (mm, N)
     select_by: Literal["mean_abs", "median_abs", "p90_abs"] = "mean_abs"
+    # one_se: the simplest configuration (a baseline alone, then fewer trees x
+    # depth) whose per-fold error exceeds the smallest one's by no more than one
+    # standard error of their paired fold differences (the one-standard-error
+    # rule; docs/training.md); min: the smallest
+    select_rule: Literal["min", "one_se"] = "one_se"
     # sqrt: the force regressor fits the square root of the force and gives back
     # the square of its clipped sum (errors that grow with the force; chosen out
     # of fold, docs/training.md); none: the force itself
     force_transform: Literal["none", "sqrt"] = "sqrt"
+    # residual_profile: the location regressor's trees correct a ridge-fitted
+    # polynomial of the cable residuals' profile along their direction
+    # (learners.baseline; where the inputs have no cable residuals, none; chosen
+    # out of fold, docs/training.md); none: the trees fit the location itself
+    location_baseline: Literal["none", "residual_profile"] = "residual_profile"
+    baseline_degree: int = Field(default=3, ge=1, le=3)
+    baseline_alpha: float = Field(default=1.0, gt=0)
 
 
 class ModelConfig(Section):

@@ -16,6 +16,14 @@ clipped sum, ``max(sum, 0) ** 2``, natively and in the ONNX graph (the tree
 ensemble, then ``Relu`` and ``Mul`` of that by itself, which the runner's walk
 reproduces: ``online.predictor.parse_regressor``).
 
+``baseline`` (a :class:`~contactguard.learners.baseline.ProfileBaseline`, the
+location's): the trees fit what a smooth function of the cable residuals'
+profile leaves of the (transformed) target, and the output is their sum plus
+it, natively and in the graph (the ensemble, then ``Add`` of the baseline's
+float64 value cast to float32). With ``trees=False`` the output is the
+baseline alone (the graph's ensemble is one leaf of 0, so the runner walks it
+as any other).
+
 :func:`merge_outputs` adds such graphs to the collision classifier's: one
 ``model.onnx``, one sha256, one registered version, so a localiser can never be
 paired with a classifier of another run.
@@ -29,6 +37,7 @@ import numpy as np
 
 from contactguard.errors import ModelError
 from contactguard.learners.base import Knobs, as_features
+from contactguard.learners.baseline import ProfileBaseline
 
 INPUT = "input"
 TRANSFORMS = ("none", "sqrt")
@@ -41,12 +50,20 @@ PARITY_ATOL = 1e-3
 class Regressor:
     """A gradient-boosting regressor of ``library`` on the paper's knobs."""
 
-    def __init__(self, library: str, knobs: Knobs, seed: int = 0, n_threads: int = 1, transform: str = "none") -> None:
+    def __init__(
+        self, library: str, knobs: Knobs, seed: int = 0, n_threads: int = 1, transform: str = "none",
+        baseline: ProfileBaseline | None = None, trees: bool = True,
+    ) -> None:
         from contactguard.learners import build
 
         if transform not in TRANSFORMS:
             raise ModelError(f"{library} regressor: unknown target transform {transform!r}; one of {', '.join(TRANSFORMS)}")
         self.transform = transform
+        # a fresh copy: every fit (each fold's) fits its own
+        self.baseline = None if baseline is None else ProfileBaseline(baseline.columns, baseline.degree, baseline.alpha)
+        if not trees and baseline is None:
+            raise ModelError(f"{library} regressor: without trees it needs a baseline")
+        self.trees = bool(trees)
         self.library = library
         self.knobs = knobs
         self.seed = int(seed)
@@ -56,6 +73,8 @@ class Regressor:
         self.n_features: int | None = None
 
     def native_params(self, n_features: int) -> dict[str, Any]:
+        if not self.trees:
+            return {}
         p = dict(self._learner.native_params(n_features))
         if self.library == "xgboost":
             p["objective"] = "reg:squarederror"
@@ -78,7 +97,13 @@ class Regressor:
                     f"{yf.min():g}; fix the label or set model.regression.force_transform: none"
                 )
             yf = np.sqrt(yf)
+        if self.baseline is not None:
+            if max(self.baseline.columns) >= Xf.shape[1]:
+                raise ModelError(f"{self.library} regressor: its baseline reads column {max(self.baseline.columns)} of {Xf.shape[1]} inputs")
+            yf = yf - self.baseline.fit(Xf, yf).predict(Xf)
         self.n_features = Xf.shape[1]
+        if not self.trees:
+            return self
         params = self.native_params(Xf.shape[1])
         if self.library == "sklearn_gbm":
             from sklearn.ensemble import GradientBoostingRegressor
@@ -107,7 +132,9 @@ class Regressor:
         Xf = as_features(X)
         if self.n_features is None:
             raise ModelError(f"{self.library} regressor: not fitted")
-        if self.library == "xgboost":
+        if not self.trees:
+            out = np.zeros(len(Xf))
+        elif self.library == "xgboost":
             import xgboost as xgb
 
             out = self._model.predict(xgb.DMatrix(Xf, nthread=self.n_threads))
@@ -121,6 +148,8 @@ class Regressor:
         else:
             out = self._model.predict(Xf)
         out = np.asarray(out, dtype=np.float64).ravel()
+        if self.baseline is not None:
+            out = out + self.baseline.predict(Xf)
         return np.maximum(out, 0.0) ** 2 if self.transform == "sqrt" else out
 
     def to_onnx(self, output: str) -> Any:
@@ -128,7 +157,9 @@ class Regressor:
         if self.n_features is None:
             raise ModelError(f"{self.library} regressor: nothing to export; fit it first")
         n = self.n_features
-        if self.library in ("sklearn_gbm", "sklearn_hist"):
+        if not self.trees:
+            model = _no_trees(n)
+        elif self.library in ("sklearn_gbm", "sklearn_hist"):
             from skl2onnx import convert_sklearn
             from skl2onnx.common.data_types import FloatTensorType
 
@@ -153,7 +184,31 @@ class Regressor:
                 floored._float32_thresholds(), initial_types=[(INPUT, FloatTensorType([None, n]))]
             )
         model = _normalise(model, output, self.library)
+        if self.baseline is not None:
+            from contactguard.learners.onnx_export import _rename_value
+
+            _rename_value(model, output, f"{output}_trees")
+            self.baseline.add_to(model, f"{output}_trees", output)
+            model.graph.output[0].name = output
         return _square(model, output) if self.transform == "sqrt" else model
+
+
+def _no_trees(n_features: int) -> Any:
+    """A ``TreeEnsembleRegressor`` of one leaf of 0 on "input" [N, F]: the
+    ensemble a baseline-alone regressor adds its baseline to."""
+    from onnx import TensorProto, helper
+
+    node = helper.make_node(
+        "TreeEnsembleRegressor", [INPUT], ["variable"], domain="ai.onnx.ml", n_targets=1,
+        nodes_treeids=[0], nodes_nodeids=[0], nodes_featureids=[0], nodes_modes=["LEAF"], nodes_values=[0.0],
+        nodes_truenodeids=[0], nodes_falsenodeids=[0], nodes_hitrates=[1.0], nodes_missing_value_tracks_true=[0],
+        target_treeids=[0], target_nodeids=[0], target_ids=[0], target_weights=[0.0], post_transform="NONE", aggregate_function="SUM",
+    )
+    graph = helper.make_graph(
+        [node], "baseline_alone", [helper.make_tensor_value_info(INPUT, TensorProto.FLOAT, [None, n_features])],
+        [helper.make_tensor_value_info("variable", TensorProto.FLOAT, [None, 1])],
+    )
+    return helper.make_model(graph, opset_imports=[helper.make_opsetid("ai.onnx.ml", 1)])
 
 
 def _normalise(model: Any, output: str, library: str) -> Any:

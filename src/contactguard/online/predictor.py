@@ -127,6 +127,22 @@ class Forest:
     # a regressor whose output is the square of its clipped sum (a square-root
     # target, ``learners.regressor``): max(score, 0) ** 2, in float32
     square: bool = False
+    # a regressor whose trees correct a profile baseline (``learners.baseline``):
+    # score + float32(the baseline in float64), before any square
+    baseline: Baseline | None = None
+
+
+@dataclass
+class Baseline:
+    """``learners.baseline.ProfileBaseline`` as its graph holds it: the six
+    residual columns, the profile's standardisation, each term's three factors
+    (index 3: the constant 1) and the terms' weights."""
+
+    columns: np.ndarray  # int64 (6,)
+    mean: np.ndarray  # float64 (3,)
+    scale: np.ndarray  # float64 (3,)
+    factors: np.ndarray  # int64 (T, 3)
+    coef: np.ndarray  # float64 (T,)
 
 
 def parse_forest(onnx_bytes: bytes) -> Forest:
@@ -176,7 +192,9 @@ def parse_regressor(onnx_bytes: bytes, output: str) -> Forest:
     model = onnx.load_from_string(onnx_bytes)
     g = model.graph
     squared = _square_of(g, output)
-    source = _source_of(g, output if squared is None else squared, "TreeEnsembleRegressor")
+    summed = output if squared is None else squared
+    trees, baseline = _baseline_of(g, summed)
+    source = _source_of(g, trees, "TreeEnsembleRegressor")
     node = next((n for n in g.node if n.op_type == "TreeEnsembleRegressor" and source in n.output), None)
     if node is None:
         raise Unavailable(f"output {output!r} is not a TreeEnsembleRegressor's passed through unchanged")
@@ -196,7 +214,48 @@ def parse_regressor(onnx_bytes: bytes, output: str) -> Forest:
         raise Unavailable(f"{len(base_values)} base values")
     a["class_treeids"], a["class_nodeids"], a["class_weights"] = a["target_treeids"], a["target_nodeids"], a["target_weights"]
     forest = _forest(a, g)
-    return dataclasses.replace(forest, base=float(base_values[0]), logistic=False, square=squared is not None)
+    return dataclasses.replace(forest, base=float(base_values[0]), logistic=False, square=squared is not None, baseline=baseline)
+
+
+def _baseline_of(g, name: str) -> tuple[str, Baseline | None]:  # noqa: ANN001 (onnx GraphProto)
+    """``(trees, baseline)`` where ``name`` = Add(trees, the profile baseline's
+    value) as ``learners.baseline`` writes it; ``(name, None)`` for any other
+    graph; raises :class:`Unavailable` for a baseline of another shape."""
+    from onnx import numpy_helper
+
+    from contactguard.learners.baseline import NODES, OPS
+
+    producer = {out: n for n in g.node for out in n.output}
+    add = producer.get(name)
+    if add is None or add.op_type != "Add" or len(add.input) != 2:
+        return name, None
+    cast = producer.get(add.input[1])
+    if cast is None or cast.op_type != "Cast":
+        return name, None
+    order = {id(n): i for i, n in enumerate(g.node)}
+    seen: dict[int, object] = {}
+    stack = [cast]
+    while stack:
+        n = stack.pop()
+        if id(n) in seen:
+            continue
+        seen[id(n)] = n
+        stack += [producer[i] for i in n.input if i in producer]
+    nodes = sorted(seen.values(), key=lambda n: order[id(n)])
+    if tuple(n.op_type for n in nodes) != OPS or nodes[0].input[0] != g.input[0].name:  # type: ignore[attr-defined]
+        raise Unavailable("the location baseline's graph is not the one learners.baseline writes")
+    init = {t.name: numpy_helper.to_array(t) for t in g.initializer}
+
+    def const(k: int, j: int = 1) -> np.ndarray:
+        return np.asarray(init[nodes[k].input[j]])  # type: ignore[attr-defined]
+
+    expected = {2: np.arange(0, 2 * NODES, 2), 3: np.arange(1, 2 * NODES, 2), 4: np.ones((NODES, 1)), 10: np.ones(1), 19: np.ones(1), 23: np.asarray([0, 0, 0, 1])}
+    if any(not np.array_equal(const(k), v) for k, v in expected.items()) or float(const(23, 2)) != 1.0:
+        raise Unavailable("the location baseline's constants are not the ones learners.baseline writes")
+    factors = np.stack([const(24), const(25), const(26)], axis=1).astype(np.int64)
+    return str(add.input[0]), Baseline(
+        const(0).astype(np.int64), const(21).astype(np.float64), const(22).astype(np.float64), factors, const(29).reshape(-1).astype(np.float64)
+    )
 
 
 def _square_of(g, name: str) -> str | None:  # noqa: ANN001 (onnx GraphProto)
@@ -386,6 +445,29 @@ def _walk_complete_raw(feature, threshold, leaves, depth, base, x):  # noqa: ANN
     return s + base
 
 
+@njit(cache=True, nogil=True)
+def _profile_baseline(x, columns, mean, scale, factors, coef, z):  # noqa: ANN001, ANN202 (numba types)
+    """``learners.baseline``'s value for row ``x``, in float64 as its graph
+    computes it (``z``: a scratch buffer of 4, its last entry the constant 1)."""
+    tx = np.float64(x[columns[0]]) + np.float64(x[columns[2]]) + np.float64(x[columns[4]])
+    ty = np.float64(x[columns[1]]) + np.float64(x[columns[3]]) + np.float64(x[columns[5]])
+    tn = np.sqrt(tx * tx + ty * ty) + 1.0
+    ux, uy = tx / tn, ty / tn
+    ss = 0.0
+    for k in range(3):
+        p = np.float64(x[columns[2 * k]]) * ux + np.float64(x[columns[2 * k + 1]]) * uy
+        z[k] = p
+        ss += p * p
+    sn = np.sqrt(ss) + 1.0
+    for k in range(3):
+        z[k] = (z[k] / sn - mean[k]) / scale[k]
+    z[3] = 1.0
+    v = 0.0
+    for t in range(coef.shape[0]):
+        v += coef[t] * (z[factors[t, 0]] * z[factors[t, 1]] * z[factors[t, 2]])
+    return v
+
+
 class OrtOutput:
     """One output of the model by ONNX Runtime on the buffer ``x`` (the fallback)."""
 
@@ -401,11 +483,30 @@ class OrtOutput:
         return float(self.session.run(self._names, {self._in: self.x.reshape(1, -1)})[0].reshape(-1)[0])
 
 
+class BaselineOutput:
+    """A regressor walk whose trees correct a profile baseline: their float32
+    sum plus the baseline cast to float32, added in float32 as the graph's ``Add``."""
+
+    def __init__(self, walk: RegressorCompleteWalk | RegressorWalk, baseline: Baseline) -> None:
+        self.walk = walk
+        self.name = f"{walk.name}, with its baseline"
+        self.x = walk.x
+        self._b = baseline
+        self._columns = np.ascontiguousarray(baseline.columns, dtype=np.int64)
+        self._factors = np.ascontiguousarray(baseline.factors, dtype=np.int64)
+        self._z = np.zeros(4)
+        self.predict()  # the JIT (or numba's cache load) now
+
+    def predict(self) -> float:
+        b = _profile_baseline(self.x, self._columns, self._b.mean, self._b.scale, self._factors, self._b.coef, self._z)
+        return float(np.float32(np.float32(self.walk.predict()) + np.float32(b)))
+
+
 class SquaredOutput:
     """A regressor walk whose output is the square of its clipped sum, as the
     graph's ``Relu`` and ``Mul`` compute it: in float32."""
 
-    def __init__(self, walk: RegressorCompleteWalk | RegressorWalk) -> None:
+    def __init__(self, walk: RegressorCompleteWalk | RegressorWalk | BaselineOutput) -> None:
         self.walk = walk
         self.name = f"{walk.name}, squared"
         self.x = walk.x
@@ -417,7 +518,7 @@ class SquaredOutput:
 
 def select_regressor(
     onnx_bytes: bytes, output: str, x: np.ndarray
-) -> tuple[RegressorCompleteWalk | RegressorWalk | SquaredOutput | OrtOutput, str]:
+) -> tuple[RegressorCompleteWalk | RegressorWalk | BaselineOutput | SquaredOutput | OrtOutput, str]:
     """The first numba walk of ``output`` (complete trees, then node by node)
     that reproduces ONNX Runtime on probe inputs (within 1e-6 of the value's
     magnitude, float32 rounding), else ONNX Runtime; and a note saying which."""
@@ -435,6 +536,8 @@ def select_regressor(
         except Unavailable as why:
             reasons.append(f"{make.name}: {why}")
             continue
+        if forest.baseline is not None:
+            walk = BaselineOutput(walk, forest.baseline)
         if forest.square:
             walk = SquaredOutput(walk)
         worst = 0.0
@@ -553,13 +656,17 @@ class NumpyForestPredictor:
 
 def probe_inputs(forest: Forest, n: int = 512, seed: int = 0) -> np.ndarray:
     """Rows that reach many leaves: each feature takes one of the trees' own
-    thresholds, a neighbour of one, or a value spread over their range."""
+    thresholds, a neighbour of one, or a value spread over their range (a
+    baseline's column that no tree splits on: residuals of a few hundred ppm)."""
     rng = np.random.default_rng(seed)
     inner = forest.nodes[forest.nodes["feature"] >= 0]
     x = np.zeros((n, forest.n_features), dtype=np.float32)
+    read = set() if forest.baseline is None else set(forest.baseline.columns.tolist())
     for j in range(forest.n_features):
         thr = inner["threshold"][inner["feature"] == j]
         if thr.size == 0:
+            if j in read:
+                x[:, j] = rng.normal(0.0, 300.0, n).astype(np.float32)
             continue
         lo, hi = float(thr.min()), float(thr.max())
         span = max(hi - lo, 1e-3)

@@ -4,11 +4,15 @@ Which samples: the offline samples the camera labels a contact (``label`` 1)
 whose target is labelled: the location regressor learns the vision label's
 arc length (``label_s_mm``: what a lab has, never the simulator's truth), the
 force regressor the recording's force topic (``gt_force_n``; no force label in
-the dataset, no force model). Which configuration: the smallest out-of-fold
-error (``model.regression.select_by``) of a small grid, by GroupKFold over
+the dataset, no force model). Which configuration: by the out-of-fold
+error (``model.regression.select_by``, ``select_rule``: the simplest within
+one standard error of the smallest) of a small grid (and the location's
+baseline alone), by GroupKFold over
 placements on a seeded subset of at most ``max_rows`` contact rows (the force
 regressor fits the force's square root, ``model.regression.force_transform``,
-its errors measured on the force itself); then one
+its errors measured on the force itself; the location regressor's trees
+correct a smooth baseline of the cable residuals' profile,
+``model.regression.location_baseline``, ``learners.baseline``); then one
 fit on at most ``fit_max_rows`` of them, exported to ONNX and checked against the native
 model (``learners.regressor.check_parity``). The exports join the
 classifier's ``model.onnx`` (``merge_outputs``) in ``fit.fit_model``.
@@ -25,6 +29,7 @@ import numpy as np
 
 from contactguard.learners.regressor import PARITY_ATOL, Regressor, check_parity, onnx_values
 from contactguard.learners.base import Knobs
+from contactguard.learners.baseline import ProfileBaseline, residual_columns
 from contactguard.learners.config import RegressionConfig
 from contactguard.tuning.data import OfflineData, sample_rows
 
@@ -69,19 +74,61 @@ def transform_of(name: str, cfg: RegressionConfig) -> str:
     return cfg.force_transform if name == "force" else "none"
 
 
-def out_of_fold(
-    library: str, knobs: Knobs, X: np.ndarray, y: np.ndarray, groups: np.ndarray, cfg: RegressionConfig, seed: int, n_threads: int,
-    transform: str = "none",
-) -> np.ndarray:
-    """Each row's prediction from a regressor that did not see its placement."""
+def baseline_of(name: str, columns: list[str], cfg: RegressionConfig) -> tuple[ProfileBaseline | None, dict[str, Any]]:
+    """The ``name`` regressor's baseline on inputs named ``columns``, and what
+    metadata.json says of it (why none, where none)."""
+    if name != "location" or cfg.location_baseline == "none":
+        return None, {"kind": "none"}
+    at = residual_columns(columns)
+    if at is None:
+        return None, {"kind": "none", "why": "the inputs have no cable residuals (align.features.actuation_signals: cable_residual)"}
+    baseline = ProfileBaseline(at, cfg.baseline_degree, cfg.baseline_alpha)
+    return baseline, baseline.to_dict() | {"reads": [columns[i] for i in at]}
+
+
+def _splits(groups: np.ndarray, cfg: RegressionConfig) -> list[tuple[np.ndarray, np.ndarray]]:
     from sklearn.model_selection import GroupKFold, LeaveOneGroupOut
 
     n_groups = len(np.unique(groups))
     splitter = LeaveOneGroupOut() if cfg.group_folds == 0 or cfg.group_folds >= n_groups else GroupKFold(n_splits=cfg.group_folds)
+    return list(splitter.split(groups, groups, groups))
+
+
+def fold_of(groups: np.ndarray, cfg: RegressionConfig) -> np.ndarray:
+    """The fold each row is predicted in by :func:`out_of_fold` (int, (n,))."""
+    fold = np.empty(len(groups), np.int64)
+    for k, (_, te) in enumerate(_splits(groups, cfg)):
+        fold[te] = k
+    return fold
+
+
+def out_of_fold(
+    library: str, knobs: Knobs, X: np.ndarray, y: np.ndarray, groups: np.ndarray, cfg: RegressionConfig, seed: int, n_threads: int,
+    transform: str = "none", baseline: ProfileBaseline | None = None, trees: bool = True,
+) -> np.ndarray:
+    """Each row's prediction from a regressor that did not see its placement."""
     pred = np.full(len(y), np.nan)
-    for tr, te in splitter.split(X, y, groups):
-        pred[te] = Regressor(library, knobs, seed=seed, n_threads=n_threads, transform=transform).fit(X[tr], y[tr]).predict(X[te])
+    for tr, te in _splits(groups, cfg):
+        reg = Regressor(library, knobs, seed=seed, n_threads=n_threads, transform=transform, baseline=baseline, trees=trees)
+        pred[te] = reg.fit(X[tr], y[tr]).predict(X[te])
     return pred
+
+
+def choose(search: list[dict[str, Any]], cfg: RegressionConfig) -> dict[str, Any]:
+    """The search row ``cfg.select_rule`` picks: the smallest ``select_by``
+    error (``min``), or the simplest row (by ``complexity``, the search's order
+    among equals) whose per-fold errors exceed the smallest one's by at most
+    one standard error of the paired fold differences (``one_se``)."""
+    best = min(search, key=lambda r: r["out_of_fold"][cfg.select_by])
+    if cfg.select_rule == "min":
+        return best
+    ref = np.asarray(best["folds"], np.float64)
+    for row in sorted(search, key=lambda r: r["complexity"]):
+        d = np.asarray(row["folds"], np.float64) - ref
+        se = float(d.std(ddof=1) / np.sqrt(len(d))) if len(d) > 1 else 0.0
+        if d.mean() <= se:
+            return row
+    return best  # unreachable: the best row's differences are all 0
 
 
 def fit_target(library: str, name: str, data: OfflineData, cfg: RegressionConfig, seed: int, n_threads: int) -> FittedTarget | None:
@@ -94,17 +141,31 @@ def fit_target(library: str, name: str, data: OfflineData, cfg: RegressionConfig
     X, y, groups = data.X_targets[rows], data.targets[column][rows], data.groups[rows]  # type: ignore[index]
     sub = sample_rows(len(y), cfg.max_rows, seed)
     transform = transform_of(name, cfg)
+    baseline, baseline_info = baseline_of(name, data.feature_columns + data.regressor_columns, cfg)
+    fold = fold_of(groups[sub], cfg)
+    # the baseline alone (no trees) first where there is one, then the grid
+    candidates: list[Knobs | None] = ([None] if baseline is not None else []) + grid(cfg)
     search = []
     t0 = time.perf_counter()
-    for knobs in grid(cfg):
-        pred = out_of_fold(library, knobs, X[sub], y[sub], groups[sub], cfg, seed, n_threads, transform)
-        search.append({"params": knobs.to_dict(), "label": knobs.label(), "out_of_fold": error_stats(pred - y[sub])})
+    for knobs in candidates:
+        trees = knobs is not None
+        run = knobs if knobs is not None else grid(cfg)[0]  # a baseline alone reads no knobs
+        err = out_of_fold(library, run, X[sub], y[sub], groups[sub], cfg, seed, n_threads, transform, baseline, trees) - y[sub]
+        search.append({
+            "params": knobs.to_dict() if knobs is not None else None,
+            "label": knobs.label() if knobs is not None else "the baseline alone",
+            "complexity": knobs.n_estimators * knobs.max_depth if knobs is not None else 0,
+            "out_of_fold": error_stats(err),
+            "folds": [error_stats(err[fold == k])[cfg.select_by] for k in range(int(fold.max()) + 1)],
+        })
     search_s = time.perf_counter() - t0
-    best = min(search, key=lambda r: r["out_of_fold"][cfg.select_by])
-    knobs = Knobs.from_dict(best["params"])
+    best = choose(search, cfg)
+    trees = best["params"] is not None
+    knobs = Knobs.from_dict(best["params"]) if trees else grid(cfg)[0]
     fit_rows = sample_rows(len(y), cfg.fit_max_rows, seed + 1)
     t0 = time.perf_counter()
-    reg = Regressor(library, knobs, seed=seed, n_threads=n_threads, transform=transform).fit(X[fit_rows], y[fit_rows])
+    reg = Regressor(library, knobs, seed=seed, n_threads=n_threads, transform=transform, baseline=baseline, trees=trees)
+    reg.fit(X[fit_rows], y[fit_rows])
     fit_s = time.perf_counter() - t0
     model = reg.to_onnx(name)
     max_diff = check_parity(library, name, reg.predict(X), onnx_values(model, X, name))
@@ -114,10 +175,13 @@ def fit_target(library: str, name: str, data: OfflineData, cfg: RegressionConfig
         "unit": unit,
         # sqrt: the trees fit the label's square root, the output is max(their sum, 0) ** 2
         "transform": transform,
+        # residual_profile_polynomial: the trees fit what it leaves (learners.baseline)
+        "baseline": baseline_info,
         "trained_on": "offline samples the camera labels a contact, with a finite label",
         "n_train": int(len(fit_rows)),
         "n_contact_rows": int(len(y)),
         "inputs": int(X.shape[1]),
+        # null: the baseline alone, no trees
         "params": best["params"],
         "native_params": reg.native_params(X.shape[1]),
         "onnx_max_abs_diff": max_diff,
@@ -126,6 +190,8 @@ def fit_target(library: str, name: str, data: OfflineData, cfg: RegressionConfig
             "folds": "leave one placement out" if cfg.group_folds == 0 else f"GroupKFold({cfg.group_folds}) over placements",
             "rows": int(len(sub)),
             "select_by": cfg.select_by,
+            "select_rule": cfg.select_rule,
+            "chosen_label": best["label"],
             "chosen": best["out_of_fold"],
             "grid": search,
         },

@@ -1,0 +1,106 @@
+"""The location regressor with and without its profile baseline, out of fold on
+the offline contact samples, for every library and depth of the grid.
+
+The train stage's own search (``training.regression``): the offline samples the
+camera labels a contact, the vision label's arc length as the target, a seeded
+subset of at most ``model.regression.max_rows``, GroupKFold(``group_folds``)
+over placements, the grid's ``n_estimators`` and ``learning_rate``. Each fold's
+regressor is the trees alone (``none``), or the trees correcting the
+ridge-fitted polynomial of the cable residuals' profile
+(``residual_profile``, ``learners.baseline``), or the trees given that profile
+as three more inputs (``profile_as_inputs``: what does not work, for the
+record). Also the baseline alone for degrees 1-3 and three ridge strengths
+(where the default's degree and alpha come from). Errors against the vision
+labels (what the search reads, mm) and against the simulator's truth. Offline
+sessions only.
+
+Usage (after ``dvc repro``; about five minutes on two cores):
+    python analysis/location_baseline.py [--out reports/analysis/location_baseline.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from contactguard import paths
+from contactguard.config import load_params
+from contactguard.io import write_json_atomically
+from contactguard.learners.base import Knobs
+from contactguard.learners.baseline import ProfileBaseline, along_profile, residual_columns
+from contactguard.training.regression import error_stats, out_of_fold, target_rows
+from contactguard.tuning.data import load_offline, sample_rows
+
+LIBRARIES = ("sklearn_gbm", "sklearn_hist", "xgboost", "lightgbm")
+
+
+def _folds(groups: np.ndarray, n_splits: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    from sklearn.model_selection import GroupKFold
+
+    return list(GroupKFold(n_splits=n_splits).split(groups, groups, groups))
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", type=Path, default=paths.REPORTS / "analysis" / "location_baseline.json")
+    args = ap.parse_args(argv)
+    params = load_params()
+    cfg, seed, threads = params.model.regression, params.seed, params.model.n_threads
+    data = load_offline(paths.OFFLINE)
+    columns = data.feature_columns + data.regressor_columns
+    at = residual_columns(columns)
+    if at is None:
+        raise SystemExit("location_baseline: the dataset has no cable residual columns; run with align.features.actuation_signals=[cable_residual]")
+    rows = target_rows(data, "label_s_mm")
+    X, y, groups = data.X_targets[rows], data.targets["label_s_mm"][rows], data.groups[rows]  # type: ignore[index]
+    truth = data.targets.get("gt_s_mm")  # type: ignore[union-attr]
+    gt = truth[rows] if truth is not None else None
+    sub = sample_rows(len(y), cfg.max_rows, seed)
+    X, y, groups = X[sub], y[sub], groups[sub]
+    gt = gt[sub] if gt is not None else None
+
+    def stats(pred: np.ndarray) -> dict[str, Any]:
+        out: dict[str, Any] = {"vision": error_stats(pred - y)}
+        if gt is not None and np.isfinite(gt).any():
+            ok = np.isfinite(gt)
+            out["truth"] = error_stats(pred[ok] - gt[ok])
+        return out
+
+    results: list[dict[str, Any]] = []
+    alone: list[dict[str, Any]] = []
+    for degree in (1, 2, 3):
+        for alpha in (0.1, 1.0, 10.0):
+            pred = np.full(len(y), np.nan)
+            for tr, te in _folds(groups, cfg.group_folds):
+                pred[te] = ProfileBaseline(at, degree, alpha).fit(X[tr], y[tr]).predict(X[te])
+            row = {"degree": degree, "alpha": alpha, **stats(pred)}
+            alone.append(row)
+            print(f"baseline alone, degree {degree}, alpha {alpha:g}: median {row['vision']['median_abs']:.2f} mm, mean {row['vision']['mean_abs']:.2f}", flush=True)
+    with_profile = np.column_stack([X, along_profile(X[:, at])]).astype(np.float32)
+    for library in LIBRARIES:
+        for depth in cfg.max_depth:
+            knobs = Knobs(n_estimators=cfg.n_estimators[0], max_depth=depth, learning_rate=cfg.learning_rate[0])
+            for variant in ("none", "residual_profile", "profile_as_inputs"):
+                if variant == "profile_as_inputs":
+                    pred = out_of_fold(library, knobs, with_profile, y, groups, cfg, seed, threads)
+                else:
+                    baseline = ProfileBaseline(at, cfg.baseline_degree, cfg.baseline_alpha) if variant == "residual_profile" else None
+                    pred = out_of_fold(library, knobs, X, y, groups, cfg, seed, threads, baseline=baseline)
+                row = {"library": library, "max_depth": depth, "variant": variant, **stats(pred)}
+                results.append(row)
+                v = row["vision"]
+                print(f"{library:12s} depth {depth} {variant:17s}: mean {v['mean_abs']:.2f} mm, median {v['median_abs']:.2f}, p90 {v['p90_abs']:.2f}", flush=True)
+    write_json_atomically(
+        {"rows": int(len(y)), "folds": cfg.group_folds, "baseline": {"degree": cfg.baseline_degree, "alpha": cfg.baseline_alpha},
+         "baseline_alone": alone, "results": results},
+        args.out,
+    )
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

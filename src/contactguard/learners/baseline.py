@@ -1,0 +1,172 @@
+"""A smooth location baseline the location regressor's trees correct.
+
+Trees give back the values they were shown: between the places the offline
+contacts touched they hold the nearest one, and that is where most of the
+location error lies (docs/evaluation.md). A contact's place is written in the
+shape of the bending it adds along the body, the cable residuals of the three
+nodes (``dataset.actuation.cable_residuals``): :func:`along_profile` takes each
+node's residual vector along their common direction (their sum's), divided by
+the norm of the three (+ 1 ppm, as the residual profile is), so a contact on
+either side of the bend reads alike. :class:`ProfileBaseline` fits a
+polynomial of that profile to the location (``StandardScaler``,
+``PolynomialFeatures``, ``Ridge``: sklearn's), which runs on smoothly between
+the places; the trees then fit what it leaves (``learners.regressor``).
+
+Giving the trees the profile as an input instead does not help: they split on
+it and hold the places again (docs/training.md).
+
+The same function goes into the ONNX graph (:meth:`ProfileBaseline.add_to`),
+in float64 and cast to float32 once, which the runner reproduces
+(``online.predictor.parse_regressor``); only elementwise arithmetic, ``Gather``,
+``Pad`` and ``MatMul``, whose meaning no opset since 13 changes.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from contactguard.errors import ModelError
+
+#: the nodes the baseline reads, in :func:`along_profile` order
+NODES = 3
+MAX_DEGREE = 3
+#: the default domain's opset the graph needs at least (Pad with its pads as an input)
+MIN_OPSET = 13
+#: the op types :meth:`ProfileBaseline.add_to` writes, in order (the runner checks them)
+OPS = (
+    "Gather", "Cast", "Gather", "Gather", "MatMul", "MatMul", "Mul", "Mul", "Add", "Sqrt", "Add", "Div", "Div", "Mul", "Mul", "Add",
+    "Mul", "MatMul", "Sqrt", "Add", "Div", "Sub", "Div", "Pad", "Gather", "Gather", "Gather", "Mul", "Mul", "MatMul", "Cast",
+)
+
+
+def residual_columns(columns: Sequence[str]) -> list[int] | None:
+    """The indices of the residual bending columns ``n<k>_cable_res_{x,y}_ppm``
+    (x, y per node) in ``columns``; None when the inputs have no cable residuals."""
+    names = [f"n{k}_cable_res_{axis}_ppm" for k in range(NODES) for axis in ("x", "y")]
+    if not all(n in columns for n in names):
+        return None
+    return [list(columns).index(n) for n in names]
+
+
+def along_profile(residuals: np.ndarray) -> np.ndarray:
+    """(n, 3): each node's residual (n, 6: x, y per node, ppm) along the
+    direction of their sum, over the norm of the three + 1 ppm; the ONNX graph's arithmetic."""
+    r = np.asarray(residuals, dtype=np.float64)
+    rx, ry = r[:, 0::2], r[:, 1::2]
+    tx, ty = rx @ np.ones((NODES, 1)), ry @ np.ones((NODES, 1))
+    tn = np.sqrt(tx * tx + ty * ty) + 1.0
+    p = rx * (tx / tn) + ry * (ty / tn)
+    return p / (np.sqrt((p * p) @ np.ones((NODES, 1))) + 1.0)
+
+
+class ProfileBaseline:
+    """The location as a polynomial of degree ``degree`` of :func:`along_profile`,
+    ridge-fitted (``alpha``, on the standardised profile) on the residual
+    columns ``columns`` of the regressor's input."""
+
+    def __init__(self, columns: Sequence[int], degree: int = 3, alpha: float = 1.0) -> None:
+        if len(columns) != 2 * NODES:
+            raise ModelError(f"a profile baseline reads {2 * NODES} residual columns (x, y per node), got {len(columns)}")
+        if not 1 <= degree <= MAX_DEGREE:
+            raise ModelError(f"a profile baseline's degree is 1 to {MAX_DEGREE} (the ONNX graph's products of three), got {degree}")
+        self.columns = [int(c) for c in columns]
+        self.degree = int(degree)
+        self.alpha = float(alpha)
+        self._pipe: Any = None
+
+    def fit(self, X: np.ndarray, y: np.ndarray) -> ProfileBaseline:
+        from sklearn.linear_model import Ridge
+        from sklearn.pipeline import make_pipeline
+        from sklearn.preprocessing import PolynomialFeatures, StandardScaler
+
+        self._pipe = make_pipeline(StandardScaler(), PolynomialFeatures(self.degree), Ridge(alpha=self.alpha))
+        self._pipe.fit(along_profile(np.asarray(X)[:, self.columns]), np.asarray(y, dtype=np.float64))
+        return self
+
+    def predict(self, X: np.ndarray) -> np.ndarray:
+        if self._pipe is None:
+            raise ModelError("profile baseline: not fitted")
+        return np.asarray(self._pipe.predict(along_profile(np.asarray(X)[:, self.columns])), dtype=np.float64)
+
+    def terms(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(mean, scale, factors, coef)``: z = (profile - mean) / scale; each
+        term is the product of ``factors`` (T, 3) entries of [z, 1] (index
+        3 is the 1), weighted by ``coef`` (T,), the intercept in the constant term's."""
+        if self._pipe is None:
+            raise ModelError("profile baseline: not fitted")
+        scaler, poly, ridge = (step for _, step in self._pipe.steps)
+        factors = np.full((len(poly.powers_), MAX_DEGREE), NODES, dtype=np.int64)
+        for t, powers in enumerate(poly.powers_):
+            idx = [j for j, p in enumerate(powers) for _ in range(int(p))]
+            factors[t, : len(idx)] = idx
+        coef = np.asarray(ridge.coef_, dtype=np.float64).copy()
+        coef[int(np.flatnonzero(poly.powers_.sum(axis=1) == 0)[0])] += float(ridge.intercept_)
+        return np.asarray(scaler.mean_, np.float64), np.asarray(scaler.scale_, np.float64), factors, coef
+
+    def to_dict(self) -> dict[str, Any]:
+        """What metadata.json records (the columns by index of the regressor's input)."""
+        return {"kind": "residual_profile_polynomial", "degree": self.degree, "alpha": self.alpha, "columns": self.columns}
+
+    def add_to(self, model: Any, trees: str, output: str) -> None:
+        """``output`` := ``trees`` (the ensemble's float32 sum, [N, 1]) + the
+        baseline of the graph input, computed in float64 and cast once."""
+        from onnx import TensorProto, helper, numpy_helper
+
+        g = model.graph
+        mean, scale, factors, coef = self.terms()
+        p = f"{output}_baseline"
+        consts = {
+            "cols": np.asarray(self.columns, np.int64), "xi": np.arange(0, 2 * NODES, 2, dtype=np.int64),
+            "yi": np.arange(1, 2 * NODES, 2, dtype=np.int64), "ones": np.ones((NODES, 1)), "one": np.ones(1),
+            "mean": mean, "scale": scale, "pads": np.asarray([0, 0, 0, 1], np.int64), "padv": np.asarray(1.0),
+            "f0": factors[:, 0].copy(), "f1": factors[:, 1].copy(), "f2": factors[:, 2].copy(), "coef": coef.reshape(-1, 1),
+        }
+        for name, value in consts.items():
+            g.initializer.append(numpy_helper.from_array(value, f"{p}_{name}"))
+
+        def node(op: str, inputs: list[str], out: str, **attrs: Any) -> str:
+            name = f"{p}_{out}"
+            g.node.append(helper.make_node(op, [i if i in (input_name, trees) else f"{p}_{i}" for i in inputs], [name], name=name, **attrs))
+            return out
+
+        input_name = g.input[0].name
+        node("Gather", [input_name, "cols"], "r32", axis=1)
+        node("Cast", ["r32"], "r", to=TensorProto.DOUBLE)
+        node("Gather", ["r", "xi"], "rx", axis=1)
+        node("Gather", ["r", "yi"], "ry", axis=1)
+        node("MatMul", ["rx", "ones"], "tx")
+        node("MatMul", ["ry", "ones"], "ty")
+        node("Mul", ["tx", "tx"], "tx2")
+        node("Mul", ["ty", "ty"], "ty2")
+        node("Add", ["tx2", "ty2"], "t2")
+        node("Sqrt", ["t2"], "tr")
+        node("Add", ["tr", "one"], "tn")
+        node("Div", ["tx", "tn"], "ux")
+        node("Div", ["ty", "tn"], "uy")
+        node("Mul", ["rx", "ux"], "px")
+        node("Mul", ["ry", "uy"], "py")
+        node("Add", ["px", "py"], "p")
+        node("Mul", ["p", "p"], "p2")
+        node("MatMul", ["p2", "ones"], "s2")
+        node("Sqrt", ["s2"], "sr")
+        node("Add", ["sr", "one"], "sn")
+        node("Div", ["p", "sn"], "prof")
+        node("Sub", ["prof", "mean"], "zc")
+        node("Div", ["zc", "scale"], "z")
+        node("Pad", ["z", "pads", "padv"], "z1", mode="constant")
+        node("Gather", ["z1", "f0"], "g0", axis=1)
+        node("Gather", ["z1", "f1"], "g1", axis=1)
+        node("Gather", ["z1", "f2"], "g2", axis=1)
+        node("Mul", ["g0", "g1"], "g01")
+        node("Mul", ["g01", "g2"], "terms")
+        node("MatMul", ["terms", "coef"], "value")
+        node("Cast", ["value"], "value32", to=TensorProto.FLOAT)
+        g.node.append(helper.make_node("Add", [trees, f"{p}_value32"], [output], name=f"{output}_plus_baseline"))
+        defaults = [o for o in model.opset_import if o.domain in ("", "ai.onnx")]
+        if not defaults:
+            model.opset_import.append(helper.make_opsetid("", MIN_OPSET))
+        for o in defaults:  # onnxmltools writes LightGBM's at 9; the merged model keeps the highest
+            o.version = max(o.version, MIN_OPSET)

@@ -1,0 +1,100 @@
+"""The location baseline (learners.baseline): a contact between the places the
+regressor was shown is placed between them, on either side of the bend; the
+export reproduces it, and the runner's walk reproduces the export."""
+
+from __future__ import annotations
+
+import numpy as np
+import onnx
+import pytest
+
+from contactguard.errors import ModelError
+from contactguard.learners.base import Knobs
+from contactguard.learners.baseline import ProfileBaseline, along_profile, residual_columns
+from contactguard.learners.regressor import PARITY_ATOL, Regressor, merge_outputs, onnx_values
+
+NODES_MM = np.array([8.0, 17.5, 27.0])
+
+
+def contacts(places_mm: np.ndarray, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Rows (a feature column, then x, y residuals per node, ppm) of point
+    contacts at ``places_mm``: each node bends by the moment F (s - x_n) where
+    the contact lies beyond it, a little ahead of it where not (the cable's
+    share); either side of the bend, at random forces, with 2 ppm noise."""
+    rng = np.random.default_rng(seed)
+    s = rng.choice(places_mm, 3000) + rng.normal(0, 0.3, 3000)
+    force = rng.uniform(0.2, 2.0, len(s))
+    side = rng.choice([-1.0, 1.0], len(s))
+    moment = force[:, None] * (np.maximum(s[:, None] - NODES_MM, 0.0) + 0.05 * s[:, None])
+    along = side[:, None] * 40.0 * moment
+    r = np.empty((len(s), 7))
+    r[:, 0] = rng.normal(size=len(s))  # a feature that tells nothing of the place
+    r[:, 1::2] = along + rng.normal(0, 2.0, along.shape)
+    r[:, 2::2] = 0.02 * along + rng.normal(0, 2.0, along.shape)
+    return r.astype(np.float32), s
+
+
+def test_a_contact_between_the_places_it_was_shown_is_placed_between_them() -> None:
+    """Trees hold the nearest place they were shown; with the baseline the
+    regressor places contacts at 20 and 31 mm, never shown, within half the trees' error."""
+    X, y = contacts(np.array([12.0, 24.0, 35.0]), seed=0)
+    Xt, yt = contacts(np.array([20.0, 31.0]), seed=1)
+    knobs = Knobs(n_estimators=100, max_depth=3, learning_rate=0.2)
+    trees = np.abs(Regressor("sklearn_gbm", knobs).fit(X, y).predict(Xt) - yt)
+    based = np.abs(Regressor("sklearn_gbm", knobs, baseline=ProfileBaseline(range(1, 7))).fit(X, y).predict(Xt) - yt)
+    assert np.median(trees) > 2.0  # the trees alone put them at a place they saw
+    assert np.median(based) < np.median(trees) / 2
+
+
+def test_the_profile_reads_a_contact_on_either_side_of_the_bend_alike() -> None:
+    X, _ = contacts(np.array([30.0]), seed=2)
+    np.testing.assert_allclose(along_profile(X[:, 1:]), along_profile(-X[:, 1:]), atol=1e-12)
+
+
+@pytest.mark.parametrize("transform", ["none", "sqrt"])
+@pytest.mark.parametrize("library", ["sklearn_gbm", "sklearn_hist", "xgboost", "lightgbm"])
+def test_the_export_with_its_baseline_gives_the_native_values(library: str, transform: str) -> None:
+    """model.onnx's location (the trees, then Add of the baseline) is the native
+    regressor's within the parity tolerance, for every library, merged into a
+    classifier's graph whose opset it may raise (LightGBM's 9)."""
+    from contactguard.learners import build
+
+    X, y = contacts(np.array([12.0, 24.0, 35.0]), seed=3)
+    knobs = Knobs(n_estimators=30, max_depth=3, learning_rate=0.3)
+    reg = Regressor(library, knobs, transform=transform, baseline=ProfileBaseline(range(1, 7))).fit(X, y)
+    clf = build(library, knobs).fit(X, (X[:, 0] > 0).astype(int))
+    merged = merge_outputs(clf.to_onnx(), {"location": reg.to_onnx("location")})
+    onnx.checker.check_model(merged)
+    assert np.abs(onnx_values(merged, X, "location") - reg.predict(X)).max() <= PARITY_ATOL
+
+
+def test_a_baseline_the_runner_does_not_recognise_falls_back_to_onnx_runtime() -> None:
+    """A graph whose baseline constants were changed (not what learners.baseline
+    writes) is not walked by numba: ONNX Runtime gives the value, with a note saying why."""
+    from onnx import numpy_helper
+
+    from contactguard.online.predictor import select_regressor
+
+    X, y = contacts(np.array([12.0, 24.0, 35.0]), seed=4)
+    model = Regressor("sklearn_gbm", Knobs(n_estimators=20, max_depth=3, learning_rate=0.3), baseline=ProfileBaseline(range(1, 7))).fit(X, y).to_onnx("location")
+    for i, t in enumerate(model.graph.initializer):
+        if t.name.endswith("_baseline_one"):
+            model.graph.initializer[i].CopyFrom(numpy_helper.from_array(np.full(1, 2.0), t.name))
+    walk, note = select_regressor(model.SerializeToString(), "location", np.zeros(7, np.float32))
+    assert walk.name == "onnxruntime" and "constants are not the ones learners.baseline writes" in note, note
+
+
+def test_residual_columns_are_found_by_name_or_not_at_all() -> None:
+    names = ["a", *(f"n{k}_cable_res_{axis}_ppm" for k in range(3) for axis in ("x", "y")), "cable_res_norm_ppm"]
+    assert residual_columns(names) == [1, 2, 3, 4, 5, 6]
+    assert residual_columns(names[:-3]) is None
+
+
+def test_a_baseline_of_the_wrong_shape_is_refused_in_one_line() -> None:
+    with pytest.raises(ModelError, match="reads 6 residual columns"):
+        ProfileBaseline([0, 1, 2])
+    with pytest.raises(ModelError, match="degree is 1 to 3"):
+        ProfileBaseline(range(6), degree=4)
+    X, y = contacts(np.array([20.0]), seed=5)
+    with pytest.raises(ModelError, match="baseline reads column 9 of 7 inputs"):
+        Regressor("sklearn_gbm", Knobs(n_estimators=5, max_depth=2, learning_rate=0.3), baseline=ProfileBaseline(range(4, 10))).fit(X, y)
