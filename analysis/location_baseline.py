@@ -10,11 +10,13 @@ ridge-fitted polynomial of the cable residuals' profile
 (``residual_profile``, ``learners.baseline``), or the trees given that profile
 as three more inputs (``profile_as_inputs``: what does not work, for the
 record). Also the baseline alone for degrees 1-3 and three ridge strengths
-(where the default's degree and alpha come from). Errors against the vision
+(where the default's degree and alpha come from), and per library what
+``select_rule`` keeps of the baseline alone and the trees on it (``rule``:
+each candidate's per-fold mean |error| and the choice). Errors against the vision
 labels (what the search reads, mm) and against the simulator's truth. Offline
 sessions only.
 
-Usage (after ``dvc repro``; about five minutes on two cores):
+Usage (after ``dvc repro``; about a minute and a half on two cores):
     python analysis/location_baseline.py [--out reports/analysis/location_baseline.json]
 """
 
@@ -31,7 +33,7 @@ from contactguard.config import load_params
 from contactguard.io import write_json_atomically
 from contactguard.learners.base import Knobs
 from contactguard.learners.baseline import ProfileBaseline, along_profile, residual_columns
-from contactguard.training.regression import error_stats, out_of_fold, target_rows
+from contactguard.training.regression import choose, error_stats, fold_of, out_of_fold, target_rows
 from contactguard.tuning.data import load_offline, sample_rows
 
 LIBRARIES = ("sklearn_gbm", "sklearn_hist", "xgboost", "lightgbm")
@@ -62,8 +64,11 @@ def main(argv: list[str] | None = None) -> int:
     X, y, groups = X[sub], y[sub], groups[sub]
     gt = gt[sub] if gt is not None else None
 
+    fold = fold_of(groups, cfg)
+
     def stats(pred: np.ndarray) -> dict[str, Any]:
         out: dict[str, Any] = {"vision": error_stats(pred - y)}
+        out["folds"] = [error_stats(pred[fold == k] - y[fold == k])[cfg.select_by] for k in range(int(fold.max()) + 1)]
         if gt is not None and np.isfinite(gt).any():
             ok = np.isfinite(gt)
             out["truth"] = error_stats(pred[ok] - gt[ok])
@@ -77,6 +82,8 @@ def main(argv: list[str] | None = None) -> int:
             for tr, te in _folds(groups, cfg.group_folds):
                 pred[te] = ProfileBaseline(at, degree, alpha).fit(X[tr], y[tr]).predict(X[te])
             row = {"degree": degree, "alpha": alpha, **stats(pred)}
+            if (degree, alpha) == (cfg.baseline_degree, cfg.baseline_alpha):
+                default_alone = row
             alone.append(row)
             print(f"baseline alone, degree {degree}, alpha {alpha:g}: median {row['vision']['median_abs']:.2f} mm, mean {row['vision']['mean_abs']:.2f}", flush=True)
     with_profile = np.column_stack([X, along_profile(X[:, at])]).astype(np.float32)
@@ -93,9 +100,19 @@ def main(argv: list[str] | None = None) -> int:
                 results.append(row)
                 v = row["vision"]
                 print(f"{library:12s} depth {depth} {variant:17s}: mean {v['mean_abs']:.2f} mm, median {v['median_abs']:.2f}, p90 {v['p90_abs']:.2f}", flush=True)
+    rule: dict[str, Any] = {}
+    for library in LIBRARIES:
+        search = [{"label": "the baseline alone", "complexity": 0, "folds": default_alone["folds"], "out_of_fold": default_alone["vision"]}]
+        search += [
+            {"label": f"depth {r['max_depth']}", "complexity": cfg.n_estimators[0] * r["max_depth"], "folds": r["folds"], "out_of_fold": r["vision"]}
+            for r in results if r["library"] == library and r["variant"] == "residual_profile"
+        ]
+        kept = choose(search, cfg)["label"]
+        rule[library] = {"candidates": {r["label"]: r["folds"] for r in search}, "kept": kept}
+        print(f"{library:12s} {cfg.select_rule} keeps {kept} (per-fold {cfg.select_by}: {rule[library]['candidates']})", flush=True)
     write_json_atomically(
         {"rows": int(len(y)), "folds": cfg.group_folds, "baseline": {"degree": cfg.baseline_degree, "alpha": cfg.baseline_alpha},
-         "baseline_alone": alone, "results": results},
+         "baseline_alone": alone, "results": results, "select_rule": cfg.select_rule, "rule": rule},
         args.out,
     )
     print(f"wrote {args.out}")

@@ -126,6 +126,8 @@ def test_train_logs_the_native_model_and_metadata_to_mlflow(project: Path, offli
     (run,) = [r for r in client.search_runs([exp.experiment_id]) if r.info.run_name == "train-xgboost"]
     assert run.data.metrics["onnx_max_abs_diff"] <= 1e-5
     assert run.data.tags["onnx_sha256"] == meta["onnx_sha256"]
+    # which configuration each regressor kept, comparable across runs in the MLflow UI
+    assert meta["targets"] and all(run.data.tags[f"{n}.chosen"] == t["cv"]["chosen_label"] for n, t in meta["targets"].items())
     files = {a.path for a in client.list_artifacts(run.info.run_id, "model_dir")}
     assert files == {"model_dir/metadata.json", "model_dir/model.ubj", "model_dir/model.onnx"}
     logged_models = {m.name: m for m in mlflow.search_logged_models(experiment_ids=[exp.experiment_id], output_format="list")}

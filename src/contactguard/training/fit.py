@@ -180,6 +180,8 @@ def train(params: StageParams, library: str, data: OfflineData, log_mlflow: bool
                     f"figures are on the evaluate-{library} run of the same pipeline."
                 ),
             }
+            # which configuration each regressor kept ("the baseline alone" or the trees' label)
+            | {f"{name}.chosen": str(t["cv"].get("chosen_label", "")) for name, t in metadata["targets"].items()}
         )
         learner.log_mlflow(target, data.X[:5])
         # the ONNX model the evaluate stage registers, logged here so that the
