@@ -39,12 +39,6 @@ from contactguard.tuning.data import load_offline, sample_rows
 LIBRARIES = ("sklearn_gbm", "sklearn_hist", "xgboost", "lightgbm")
 
 
-def _folds(groups: np.ndarray, n_splits: int) -> list[tuple[np.ndarray, np.ndarray]]:
-    from sklearn.model_selection import GroupKFold
-
-    return list(GroupKFold(n_splits=n_splits).split(groups, groups, groups))
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=paths.REPORTS / "analysis" / "location_baseline.json")
@@ -79,7 +73,8 @@ def main(argv: list[str] | None = None) -> int:
     for degree in (1, 2, 3):
         for alpha in (0.1, 1.0, 10.0):
             pred = np.full(len(y), np.nan)
-            for tr, te in _folds(groups, cfg.group_folds):
+            for k in range(int(fold.max()) + 1):  # the folds out_of_fold uses
+                tr, te = fold != k, fold == k
                 pred[te] = ProfileBaseline(at, degree, alpha).fit(X[tr], y[tr]).predict(X[te])
             row = {"degree": degree, "alpha": alpha, **stats(pred)}
             if (degree, alpha) == (cfg.baseline_degree, cfg.baseline_alpha):

@@ -51,17 +51,22 @@ def test_the_profile_reads_a_contact_on_either_side_of_the_bend_alike() -> None:
     np.testing.assert_allclose(along_profile(X[:, 1:]), along_profile(-X[:, 1:]), atol=1e-12)
 
 
+@pytest.mark.parametrize("trees", [True, False])
 @pytest.mark.parametrize("transform", ["none", "sqrt"])
 @pytest.mark.parametrize("library", ["sklearn_gbm", "sklearn_hist", "xgboost", "lightgbm"])
-def test_the_export_with_its_baseline_gives_the_native_values(library: str, transform: str) -> None:
-    """model.onnx's location (the trees, then Add of the baseline) is the native
-    regressor's within the parity tolerance, for every library, merged into a
-    classifier's graph whose opset it may raise (LightGBM's 9)."""
+def test_the_export_with_its_baseline_gives_the_native_values(library: str, transform: str, trees: bool) -> None:
+    """model.onnx's location (the trees, or one leaf of 0 without them, then Add
+    of the baseline) is the native regressor's within the parity tolerance, for
+    every library, merged into a classifier's graph whose opset it may raise
+    (LightGBM's 9)."""
     from contactguard.learners import build
 
     X, y = contacts(np.array([12.0, 24.0, 35.0]), seed=3)
     knobs = Knobs(n_estimators=30, max_depth=3, learning_rate=0.3)
-    reg = Regressor(library, knobs, transform=transform, baseline=ProfileBaseline(range(1, 7))).fit(X, y)
+    reg = Regressor(library, knobs, transform=transform, baseline=ProfileBaseline(range(1, 7)), trees=trees).fit(X, y)
+    if not trees:  # the baseline alone: nothing the trees add
+        np.testing.assert_allclose(reg.predict(X), np.maximum(ProfileBaseline(range(1, 7)).fit(X, np.sqrt(y) if transform == "sqrt" else y).predict(X), 0) ** (2 if transform == "sqrt" else 1))
+        assert reg.native_params(X.shape[1]) == {}
     clf = build(library, knobs).fit(X, (X[:, 0] > 0).astype(int))
     merged = merge_outputs(clf.to_onnx(), {"location": reg.to_onnx("location")})
     onnx.checker.check_model(merged)
@@ -96,5 +101,7 @@ def test_a_baseline_of_the_wrong_shape_is_refused_in_one_line() -> None:
     with pytest.raises(ModelError, match="degree is 1 to 3"):
         ProfileBaseline(range(6), degree=4)
     X, y = contacts(np.array([20.0]), seed=5)
+    with pytest.raises(ModelError, match="without trees it needs a baseline"):
+        Regressor("sklearn_gbm", Knobs(), trees=False)
     with pytest.raises(ModelError, match="baseline reads column 9 of 7 inputs"):
         Regressor("sklearn_gbm", Knobs(n_estimators=5, max_depth=2, learning_rate=0.3), baseline=ProfileBaseline(range(4, 10))).fit(X, y)

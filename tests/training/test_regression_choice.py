@@ -1,14 +1,19 @@
-"""Which location or force configuration train keeps (training.regression.choose):
-trees must beat the simpler choice by more than the folds' noise to be kept."""
+"""Which location or force configuration train keeps (training.regression):
+trees must beat the simpler choice by more than the folds' noise to be kept;
+what it keeps is what model.onnx computes and metadata.json says."""
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pytest
 
+from contactguard.errors import ModelError
 from contactguard.learners.config import RegressionConfig
 from contactguard.training.regression import choose, fold_of
+from contactguard.tuning.data import OfflineData
 
 
 def _row(label: str, complexity: int, folds: list[float]) -> dict[str, Any]:
@@ -24,9 +29,21 @@ def test_a_simpler_choice_within_the_folds_noise_is_kept() -> None:
 
 
 def test_trees_that_beat_it_in_every_fold_are_kept() -> None:
-    search = [_row("the baseline alone", 0, [2.5, 2.0, 2.2]), _row("150 trees, depth 3", 450, [1.5, 1.1, 1.3]), _row("depth 5", 750, [1.4, 1.0, 1.35])]
-    # depth 5 is the smallest, depth 3 within its noise, the baseline alone far off
+    search = [_row("the baseline alone", 0, [2.5, 2.0, 2.2]), _row("150 trees, depth 3", 450, [1.5, 1.0, 1.4]), _row("depth 5", 750, [1.4, 1.0, 1.45])]
+    # depth 5 is the smallest (1.283 against 1.3), depth 3 well within its noise
+    # (differences 0.1, 0, -0.05: mean 0.017, one standard error 0.044), the baseline alone far off
     assert choose(search, RegressionConfig(select_rule="one_se"))["label"] == "150 trees, depth 3"
+    # trees that beat it in every fold by the same margin: no noise to hide in
+    steady = [_row("the baseline alone", 0, [1.6, 1.5, 1.7]), _row("150 trees, depth 3", 450, [1.5, 1.4, 1.6])]
+    assert choose(steady, RegressionConfig(select_rule="one_se"))["label"] == "150 trees, depth 3"
+
+
+def test_a_configuration_without_a_finite_error_is_never_kept() -> None:
+    search = [_row("the baseline alone", 0, [float("nan"), 1.0, 1.0]), _row("150 trees, depth 3", 450, [1.5, 1.4, 1.6])]
+    for rule in ("one_se", "min"):
+        assert choose(search, RegressionConfig(select_rule=rule))["label"] == "150 trees, depth 3"
+    with pytest.raises(ModelError, match="no regressor configuration has a finite out-of-fold mean_abs"):
+        choose(search[:1], RegressionConfig())
 
 
 def test_every_row_is_predicted_in_one_fold_of_whole_placements() -> None:
@@ -35,3 +52,62 @@ def test_every_row_is_predicted_in_one_fold_of_whole_placements() -> None:
     assert sorted(set(fold.tolist())) == [0, 1, 2]
     for g in np.unique(groups):
         assert len(set(fold[groups == g].tolist())) == 1
+
+
+def _offline(columns: list[str], seed: int = 0) -> OfflineData:
+    """Contacts at five places (one placement each), as align writes them."""
+    from learners.test_baseline import contacts
+
+    places = np.array([12.0, 18.0, 24.0, 30.0, 35.0])
+    X, s = contacts(places, seed=seed)
+    groups = np.array([f"p{int(np.argmin(np.abs(places - v)))}" for v in s])
+    return OfflineData(
+        X=X, y=np.ones(len(s), np.int32), groups=groups, spec={"feature_columns": columns}, data_hash="", path=Path("offline.parquet"),
+        targets={"label_s_mm": s},
+    )
+
+
+RESIDUALS = ["f0", *(f"n{k}_cable_res_{axis}_ppm" for k in range(3) for axis in ("x", "y"))]
+SMALL = {"n_estimators": [20], "max_depth": [2], "learning_rate": [0.3], "max_rows": 1000, "fit_max_rows": 1000}
+
+
+def test_the_baseline_alone_ships_as_its_export_and_says_so(monkeypatch: pytest.MonkeyPatch) -> None:
+    """When the rule keeps the baseline alone: no knobs, no native parameters,
+    its label in the report, and a model.onnx output that is the baseline's."""
+    from contactguard.learners.baseline import ProfileBaseline
+    from contactguard.learners.regressor import onnx_values
+    from contactguard.training import regression
+
+    data = _offline(RESIDUALS)
+    monkeypatch.setattr(regression, "choose", lambda search, cfg: search[0])  # whatever the folds say
+    fitted = regression.fit_target("sklearn_gbm", "location", data, RegressionConfig(**SMALL), seed=0, n_threads=1)
+    assert fitted is not None
+    info = fitted.info
+    assert info["cv"]["grid"][0]["label"] == "the baseline alone" and info["cv"]["grid"][0]["complexity"] == 0
+    assert info["cv"]["chosen_label"] == "the baseline alone" and info["params"] is None and info["native_params"] == {}
+    assert info["baseline"]["kind"] == "residual_profile_polynomial" and info["baseline"]["reads"] == RESIDUALS[1:]
+    rows = regression.sample_rows(len(data.y), 1000, 1)
+    alone = ProfileBaseline(range(1, 7)).fit(data.X[rows], data.targets["label_s_mm"][rows]).predict(data.X)
+    assert np.abs(onnx_values(fitted.onnx, data.X, "location") - alone).max() <= 1e-3
+
+
+def test_without_cable_residuals_the_location_is_the_trees_alone_and_says_why() -> None:
+    from contactguard.training import regression
+
+    data = _offline([f"f{j}" for j in range(7)])
+    fitted = regression.fit_target("sklearn_gbm", "location", data, RegressionConfig(**SMALL), seed=0, n_threads=1)
+    assert fitted is not None
+    assert fitted.info["baseline"]["kind"] == "none" and "no cable residuals" in fitted.info["baseline"]["why"]
+    assert [r["label"] for r in fitted.info["cv"]["grid"]] == ["n20_d2_lr0.3_mfall_ss1"] and fitted.info["params"]["n_estimators"] == 20
+
+
+def test_the_old_choice_is_one_switch_away() -> None:
+    """location_baseline none and select_rule min: the trees alone, the smallest error of the grid."""
+    from contactguard.training import regression
+
+    cfg = RegressionConfig(**{**SMALL, "max_depth": [2, 3]}, location_baseline="none", select_rule="min")
+    fitted = regression.fit_target("sklearn_gbm", "location", _offline(RESIDUALS), cfg, seed=0, n_threads=1)
+    assert fitted is not None
+    grid = fitted.info["cv"]["grid"]
+    assert fitted.info["baseline"] == {"kind": "none"} and len(grid) == 2
+    assert fitted.info["cv"]["chosen"] == min((r["out_of_fold"] for r in grid), key=lambda o: o["mean_abs"])

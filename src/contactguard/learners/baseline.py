@@ -18,7 +18,8 @@ it and hold the places again (docs/training.md).
 The same function goes into the ONNX graph (:meth:`ProfileBaseline.add_to`),
 in float64 and cast to float32 once, which the runner reproduces
 (``online.predictor.parse_regressor``); only elementwise arithmetic, ``Gather``,
-``Pad`` and ``MatMul``, whose meaning no opset since 13 changes.
+``Pad`` and ``MatMul``, whose meaning no opset since 13 changes (a graph
+below 13, as onnxmltools writes LightGBM's, is raised to it).
 """
 
 from __future__ import annotations
@@ -168,5 +169,5 @@ class ProfileBaseline:
         defaults = [o for o in model.opset_import if o.domain in ("", "ai.onnx")]
         if not defaults:
             model.opset_import.append(helper.make_opsetid("", MIN_OPSET))
-        for o in defaults:  # onnxmltools writes LightGBM's at 9; the merged model keeps the highest
+        for o in defaults:  # onnxmltools writes LightGBM's at 8 or 9; the merged model keeps the highest
             o.version = max(o.version, MIN_OPSET)

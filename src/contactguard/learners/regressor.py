@@ -294,7 +294,13 @@ def merge_outputs(classifier: Any, regressors: dict[str, Any]) -> Any:
         if w < width.dim_value:
             raise ModelError(f"a regressor reads {w} inputs but its classifier {width.dim_value}; the regressors' inputs start with the classifier's")
         width.dim_value = max(width.dim_value, w)
-    opsets = {o.domain: o.version for o in merged.opset_import}
+    # "ai.onnx" is the default domain's other name: one entry for both
+    def domain(o: Any) -> str:
+        return "" if o.domain == "ai.onnx" else o.domain
+
+    opsets: dict[str, int] = {}
+    for o in merged.opset_import:
+        opsets[domain(o)] = max(opsets.get(domain(o), 0), o.version)
     for out_name, reg in regressors.items():
         rg = reg.graph
 
@@ -316,7 +322,7 @@ def merge_outputs(classifier: Any, regressors: dict[str, Any]) -> Any:
         out = g.output.add()
         out.CopyFrom(rg.output[0])
         for o in reg.opset_import:
-            opsets[o.domain] = max(opsets.get(o.domain, 0), o.version)
+            opsets[domain(o)] = max(opsets.get(domain(o), 0), o.version)
     del merged.opset_import[:]
     for domain, version in sorted(opsets.items()):  # one order in every process (the model's sha256)
         merged.opset_import.append(onnx.helper.make_opsetid(domain, version))

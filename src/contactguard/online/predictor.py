@@ -245,17 +245,45 @@ def _baseline_of(g, name: str) -> tuple[str, Baseline | None]:  # noqa: ANN001 (
     if tuple(n.op_type for n in nodes) != OPS or nodes[0].input[0] != g.input[0].name:  # type: ignore[attr-defined]
         raise Unavailable("the location baseline's graph is not the one learners.baseline writes")
     init = {t.name: numpy_helper.to_array(t) for t in g.initializer}
+    # each node's tensor inputs: the previous nodes' outputs (by position) or constants
+    out_at = {str(o): k for k, n in enumerate(nodes) for o in n.output}  # type: ignore[attr-defined]
+    wiring = {
+        1: [0], 2: [1], 3: [1], 4: [2], 5: [3], 6: [4, 4], 7: [5, 5], 8: [6, 7], 9: [8], 10: [9], 11: [4, 10], 12: [5, 10], 13: [2, 11],
+        14: [3, 12], 15: [13, 14], 16: [15, 15], 17: [16], 18: [17], 19: [18], 20: [15, 19], 21: [20], 22: [21], 23: [22], 24: [23],
+        25: [23], 26: [23], 27: [24, 25], 28: [27, 26], 29: [28], 30: [29],
+    }
+    try:
+        if any([out_at.get(str(i)) for i in nodes[k].input if str(i) in out_at] != want for k, want in wiring.items()):  # type: ignore[attr-defined]
+            raise Unavailable("the location baseline's nodes are not wired as learners.baseline writes them")
 
-    def const(k: int, j: int = 1) -> np.ndarray:
-        return np.asarray(init[nodes[k].input[j]])  # type: ignore[attr-defined]
+        def const(k: int, j: int = 1) -> np.ndarray:
+            return np.asarray(init[nodes[k].input[j]])  # type: ignore[attr-defined]
 
-    expected = {2: np.arange(0, 2 * NODES, 2), 3: np.arange(1, 2 * NODES, 2), 4: np.ones((NODES, 1)), 10: np.ones(1), 19: np.ones(1), 23: np.asarray([0, 0, 0, 1])}
-    if any(not np.array_equal(const(k), v) for k, v in expected.items()) or float(const(23, 2)) != 1.0:
-        raise Unavailable("the location baseline's constants are not the ones learners.baseline writes")
-    factors = np.stack([const(24), const(25), const(26)], axis=1).astype(np.int64)
+        expected = {
+            2: np.arange(0, 2 * NODES, 2), 3: np.arange(1, 2 * NODES, 2), 4: np.ones((NODES, 1)), 5: np.ones((NODES, 1)),
+            10: np.ones(1), 17: np.ones((NODES, 1)), 19: np.ones(1), 23: np.asarray([0, 0, 0, 1]),
+        }
+        if any(not np.array_equal(const(k), v) for k, v in expected.items()) or const(23, 2).shape != () or float(const(23, 2)) != 1.0:
+            raise Unavailable("the location baseline's constants are not the ones learners.baseline writes")
+        columns, mean, scale, coef = const(0), const(21), const(22), const(29)
+        factors = np.stack([const(24), const(25), const(26)], axis=1)
+    except KeyError as missing:
+        raise Unavailable(f"the location baseline reads {missing} as a computed value, not a constant") from None
+    n_in = _input_width(g)
+    if (
+        columns.shape != (2 * NODES,) or (n_in is not None and not 0 <= columns.min() <= columns.max() < n_in)
+        or mean.shape != (NODES,) or scale.shape != (NODES,) or factors.ndim != 2 or factors.shape[1] != 3
+        or not 0 <= factors.min() <= factors.max() <= NODES or coef.shape != (len(factors), 1)
+    ):
+        raise Unavailable("the location baseline's constants have other shapes than learners.baseline writes")
     return str(add.input[0]), Baseline(
-        const(0).astype(np.int64), const(21).astype(np.float64), const(22).astype(np.float64), factors, const(29).reshape(-1).astype(np.float64)
+        columns.astype(np.int64), mean.astype(np.float64), scale.astype(np.float64), factors.astype(np.int64), coef.reshape(-1).astype(np.float64)
     )
+
+
+def _input_width(g) -> int | None:  # noqa: ANN001 (onnx GraphProto)
+    shape = g.input[0].type.tensor_type.shape.dim
+    return int(shape[1].dim_value) if len(shape) == 2 and shape[1].dim_value else None
 
 
 def _square_of(g, name: str) -> str | None:  # noqa: ANN001 (onnx GraphProto)

@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from contactguard.errors import ModelError
 from contactguard.learners.regressor import PARITY_ATOL, Regressor, check_parity, onnx_values
 from contactguard.learners.base import Knobs
 from contactguard.learners.baseline import ProfileBaseline, residual_columns
@@ -119,16 +120,25 @@ def choose(search: list[dict[str, Any]], cfg: RegressionConfig) -> dict[str, Any
     error (``min``), or the simplest row (by ``complexity``, the search's order
     among equals) whose per-fold errors exceed the smallest one's by at most
     one standard error of the paired fold differences (``one_se``)."""
-    best = min(search, key=lambda r: r["out_of_fold"][cfg.select_by])
+    def finite(r: dict[str, Any]) -> bool:
+        v = r["out_of_fold"][cfg.select_by]
+        return v is not None and bool(np.isfinite(v)) and bool(np.isfinite(np.asarray(r["folds"], np.float64)).all())
+
+    rows = [r for r in search if finite(r)]
+    if not rows:
+        raise ModelError(f"no regressor configuration has a finite out-of-fold {cfg.select_by}: {[r['label'] for r in search]}; check the labels and inputs")
+    best = min(rows, key=lambda r: r["out_of_fold"][cfg.select_by])
     if cfg.select_rule == "min":
         return best
     ref = np.asarray(best["folds"], np.float64)
-    for row in sorted(search, key=lambda r: r["complexity"]):
-        d = np.asarray(row["folds"], np.float64) - ref
-        se = float(d.std(ddof=1) / np.sqrt(len(d))) if len(d) > 1 else 0.0
-        if d.mean() <= se:
-            return row
-    return best  # unreachable: the best row's differences are all 0
+    # the best row's own differences are all 0, so some row always qualifies
+    return next(r for r in sorted(rows, key=lambda r: r["complexity"]) if _within_one_se(np.asarray(r["folds"], np.float64) - ref))
+
+
+def _within_one_se(d: np.ndarray) -> bool:
+    """Whether paired fold differences ``d`` average at most one standard error of theirs."""
+    se = float(d.std(ddof=1) / np.sqrt(len(d))) if len(d) > 1 else 0.0
+    return bool(d.mean() <= se)
 
 
 def fit_target(library: str, name: str, data: OfflineData, cfg: RegressionConfig, seed: int, n_threads: int) -> FittedTarget | None:
