@@ -127,13 +127,13 @@ class ProfileBaseline:
         }
         for name, value in consts.items():
             g.initializer.append(numpy_helper.from_array(value, f"{p}_{name}"))
+        input_name = g.input[0].name
 
         def node(op: str, inputs: list[str], out: str, **attrs: Any) -> str:
             name = f"{p}_{out}"
             g.node.append(helper.make_node(op, [i if i in (input_name, trees) else f"{p}_{i}" for i in inputs], [name], name=name, **attrs))
             return out
 
-        input_name = g.input[0].name
         node("Gather", [input_name, "cols"], "r32", axis=1)
         node("Cast", ["r32"], "r", to=TensorProto.DOUBLE)
         node("Gather", ["r", "xi"], "rx", axis=1)

@@ -332,8 +332,7 @@ def _forest(a: dict, g) -> Forest:  # noqa: ANN001 (onnx GraphProto)
         value[index[(int(t), int(nd))]] += w
     n_trees = int(tid.max()) + 1 if n else 0
     roots = np.asarray([index[(t, 0)] for t in range(n_trees)], dtype=np.int32)
-    shape = g.input[0].type.tensor_type.shape.dim
-    n_features = shape[1].dim_value if len(shape) == 2 and shape[1].dim_value else int(feat.max()) + 1
+    n_features = _input_width(g) or int(feat.max()) + 1
     return Forest(nodes, value, roots, _depth(nodes, roots), 0.0, False, n_features)
 
 
