@@ -269,6 +269,8 @@ model:
     location_baseline: residual_profile
     baseline_degree: 3
     baseline_alpha: 1.0
+    force_baseline: residual_magnitude
+    force_baseline_degree: 2
 tune:
   backend: local
   dask_address: ''

@@ -34,7 +34,7 @@ regression:
   fit_max_rows: 10000   # the final fit: a seeded subset of at most this many contact rows
   group_folds: 3
   select_by: mean_abs
-  # one_se: the simplest configuration (the location's baseline alone, then fewer
+  # one_se: the simplest configuration (a baseline alone, then fewer
   # trees x depth) within one standard error of the paired per-fold differences
   # from the smallest error; min: the smallest (docs/training.md)
   select_rule: one_se
@@ -50,3 +50,11 @@ regression:
   location_baseline: residual_profile
   baseline_degree: 3
   baseline_alpha: 1.0
+  # residual_magnitude: the force regressor's trees correct the cable residuals'
+  # magnitude (its square root, for the square-root target) times a ridge-fitted
+  # quadratic of their profile, no intercept (learners/baseline.py), which carries
+  # on in proportion beyond the largest offline force; chosen out of fold on the
+  # offline contacts (docs/training.md); without cable residuals, none; none: the
+  # trees alone
+  force_baseline: residual_magnitude
+  force_baseline_degree: 2

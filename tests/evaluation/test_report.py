@@ -7,13 +7,18 @@ from types import SimpleNamespace
 from contactguard.evaluation.report import model_card_location_section
 
 
-def _result(force_transform: str, baseline: dict | None = None, trees: bool = True) -> SimpleNamespace:
+def _result(
+    force_transform: str, baseline: dict | None = None, trees: bool = True, force_baseline: dict | None = None, force_trees: bool = True
+) -> SimpleNamespace:
     block = {"median_abs_mm": 1.9, "median_abs_mm_ci95": [1.6, 2.3], "p90_abs_mm": 6.2, "median_abs_pct": 5.3}
     force = {"median_abs_n": 0.063, "relative": {"median_abs_pct": 9.2}}
     metrics = {"location": {"ground_truth": {"overall": block, "by_kind": {}}, "vision": {"overall": block}, "force": {"overall": force}}}
     targets = {
         "location": {"unit": "mm", "transform": "none", "baseline": baseline or {"kind": "none"}, "params": {"n_estimators": 150, "max_depth": 3} if trees else None, "cv": {"chosen": {"median_abs": 1.53}}},
-        "force": {"unit": "N", "transform": force_transform, "params": {"n_estimators": 150, "max_depth": 3}, "cv": {"chosen": {"median_abs": 0.10}}},
+        "force": {
+            "unit": "N", "transform": force_transform, "baseline": force_baseline or {"kind": "none"},
+            "params": {"n_estimators": 150, "max_depth": 3} if force_trees else None, "cv": {"chosen": {"median_abs": 0.10}},
+        },
     }
     return SimpleNamespace(library="sklearn_gbm", evaluation=SimpleNamespace(metrics=metrics), metadata={"targets": targets})
 
@@ -33,3 +38,16 @@ def test_the_card_says_when_the_location_corrects_a_profile_baseline() -> None:
     alone = "\n".join(model_card_location_section(_result("sqrt", baseline, trees=False), []))
     assert "location a degree-3 polynomial of the cable residuals' profile alone (no trees improved on it out of fold by more than one standard error" in alone
     assert "location `" not in alone
+
+
+def test_the_card_says_when_the_force_is_a_magnitude_baseline() -> None:
+    baseline = {"kind": "residual_profile_polynomial", "degree": 2, "alpha": 1.0, "power": 0.5, "columns": [35, 36, 37, 38, 39, 40]}
+    alone = "\n".join(model_card_location_section(_result("sqrt", force_baseline=baseline, force_trees=False), []))
+    assert (
+        "force the square of the square root of the cable residuals' magnitude times a degree-2 polynomial of their profile "
+        "(clipped at 0) alone (no trees improved on it out of fold by more than one standard error), out-of-fold median |error| 0.10 N"
+    ) in alone
+    assert "force `" not in alone
+    linear = {**baseline, "power": 1.0}
+    text = "\n".join(model_card_location_section(_result("none", force_baseline=linear), []))
+    assert "force `150` trees of depth `3` correcting the cable residuals' magnitude times a degree-2 polynomial of their profile" in text

@@ -236,7 +236,7 @@ def test_lightgbm_graphs_get_the_numba_walk_unless_the_output_is_altered() -> No
     assert any("passed through unchanged" in n for n in sel.notes), sel.notes
 
 
-@pytest.mark.parametrize("baseline", [False, True, "alone"])
+@pytest.mark.parametrize("baseline", [False, True, "alone", "magnitude", "magnitude alone"])
 @pytest.mark.parametrize("transform", ["none", "sqrt"])
 @pytest.mark.parametrize("library", ["sklearn_gbm", "sklearn_hist", "xgboost", "lightgbm"])
 def test_regressor_walk_reproduces_onnx_runtime_for_every_library(library: str, transform: str, baseline: bool | str) -> None:
@@ -245,7 +245,8 @@ def test_regressor_walk_reproduces_onnx_runtime_for_every_library(library: str, 
     square-root target (a force), the square of its clipped sum as the graph
     does; with a profile baseline (columns 1-6 as the residuals), the trees'
     sum plus the baseline as the graph adds them; the baseline alone (no trees:
-    one leaf of 0, what train ships when the trees do not earn their place)."""
+    one leaf of 0, what train ships when the trees do not earn their place);
+    the force's baseline, its terms times a power of the residuals' magnitude."""
     from contactguard.learners import build
     from contactguard.learners.base import Knobs
     from contactguard.learners.baseline import ProfileBaseline
@@ -256,14 +257,16 @@ def test_regressor_walk_reproduces_onnx_runtime_for_every_library(library: str, 
     X = rng.normal(size=(1500, 7)).astype(np.float32) * np.float32([1, 300, 40, 200, 30, 100, 20])
     knobs = Knobs(n_estimators=40, max_depth=4, learning_rate=0.3)
     clf = build(library, knobs).fit(X, (X[:, 2] > 0).astype(int))
-    base = ProfileBaseline(range(1, 7)) if baseline else None
-    reg = Regressor(library, knobs, transform=transform, baseline=base, trees=baseline != "alone").fit(X, 20.0 + 6.0 * np.tanh(X[:, 0]) + X[:, 1] / 300)
+    power = (0.5 if transform == "sqrt" else 1.0) if str(baseline).startswith("magnitude") else 0.0
+    base = ProfileBaseline(range(1, 7), degree=2 if power else 3, power=power) if baseline else None
+    alone = str(baseline).endswith("alone")
+    reg = Regressor(library, knobs, transform=transform, baseline=base, trees=not alone).fit(X, 20.0 + 6.0 * np.tanh(X[:, 0]) + X[:, 1] / 300)
     onnx_bytes = merge_outputs(clf.to_onnx(), {"location": reg.to_onnx("location")}).SerializeToString()
     x = np.zeros(7, np.float32)
     walk, note = select_regressor(onnx_bytes, "location", x)
     assert note.startswith("location: numba-") and (", squared" in note) == (transform == "sqrt"), note
     assert ("with its baseline" in note) == bool(baseline), note
-    assert ("1 trees, depth 0" in note) == (baseline == "alone"), note
+    assert ("1 trees, depth 0" in note) == alone, note
     rows = rng.normal(size=(300, 7)).astype(np.float32) * np.float32([1, 300, 40, 200, 30, 100, 20])
     want = onnx_values(onnx_bytes, rows, "location")
     got = np.empty(len(rows))

@@ -56,14 +56,14 @@ def test_every_row_is_predicted_in_one_fold_of_whole_placements() -> None:
 
 def _offline(columns: list[str], seed: int = 0) -> OfflineData:
     """Contacts at five places (one placement each), as align writes them."""
-    from learners.test_baseline import contacts
+    from learners.test_baseline import pressed
 
     places = np.array([12.0, 18.0, 24.0, 30.0, 35.0])
-    X, s = contacts(places, seed=seed)
+    X, s, force = pressed(places, seed=seed)
     groups = np.array([f"p{int(np.argmin(np.abs(places - v)))}" for v in s])
     return OfflineData(
         X=X, y=np.ones(len(s), np.int32), groups=groups, spec={"feature_columns": columns}, data_hash="", path=Path("offline.parquet"),
-        targets={"label_s_mm": s},
+        targets={"label_s_mm": s, "gt_force_n": force},
     )
 
 
@@ -111,3 +111,29 @@ def test_the_old_choice_is_one_switch_away() -> None:
     grid = fitted.info["cv"]["grid"]
     assert fitted.info["baseline"] == {"kind": "none"} and len(grid) == 2
     assert fitted.info["cv"]["chosen"] == min((r["out_of_fold"] for r in grid), key=lambda o: o["mean_abs"])
+
+
+def test_the_force_is_the_square_of_its_magnitude_baseline_when_the_rule_keeps_it(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The force's search starts with its baseline alone (the residuals'
+    magnitude to the power 0.5, on the force's square root); kept, model.onnx's
+    force is that baseline's clipped square, and metadata.json says which;
+    force_baseline none gives the trees alone."""
+    from contactguard.learners.baseline import ProfileBaseline
+    from contactguard.learners.regressor import onnx_values
+    from contactguard.training import regression
+
+    data = _offline(RESIDUALS)
+    monkeypatch.setattr(regression, "choose", lambda search, cfg: search[0])
+    fitted = regression.fit_target("sklearn_gbm", "force", data, RegressionConfig(**SMALL), seed=0, n_threads=1)
+    assert fitted is not None
+    info = fitted.info
+    assert info["transform"] == "sqrt" and info["cv"]["chosen_label"] == "the baseline alone" and info["params"] is None
+    assert info["baseline"] | {"columns": None} == {
+        "kind": "residual_profile_polynomial", "degree": 2, "alpha": 1.0, "power": 0.5, "columns": None, "reads": RESIDUALS[1:],
+    }
+    rows = regression.sample_rows(len(data.y), 1000, 1)
+    force = data.targets["gt_force_n"]
+    alone = ProfileBaseline(range(1, 7), degree=2, power=0.5).fit(data.X[rows], np.sqrt(force[rows])).predict(data.X)
+    np.testing.assert_allclose(onnx_values(fitted.onnx, data.X, "force"), np.maximum(alone, 0) ** 2, rtol=1e-4, atol=1e-4)
+    off = regression.fit_target("sklearn_gbm", "force", data, RegressionConfig(**SMALL, force_baseline="none"), seed=0, n_threads=1)
+    assert off is not None and off.info["baseline"] == {"kind": "none"} and off.info["params"]["n_estimators"] == 20

@@ -473,8 +473,12 @@ def _regressor_words(name: str, t: dict[str, Any]) -> str:
     """What the ``name`` regressor is, from its metadata.json ``targets`` entry."""
     baseline = t.get("baseline") or {}
     profile = f"a degree-{baseline.get('degree')} polynomial of the cable residuals' profile"
+    if baseline.get("power"):
+        magnitude = "the square root of the cable residuals' magnitude" if baseline["power"] == 0.5 else "the cable residuals' magnitude"
+        profile = f"{magnitude} times a degree-{baseline.get('degree')} polynomial of their profile"
     if t.get("params") is None and baseline.get("kind") == "residual_profile_polynomial":
-        return f"{name} {profile} alone (no trees improved on it out of fold by more than one standard error)"
+        what = f"{name} the square of {profile} (clipped at 0)" if t.get("transform") == "sqrt" else f"{name} {profile}"
+        return f"{what} alone (no trees improved on it out of fold by more than one standard error)"
     params = t.get("params") or {}
     words = f"{name} `{params.get('n_estimators')}` trees of depth `{params.get('max_depth')}`"
     if t.get("transform") == "sqrt":

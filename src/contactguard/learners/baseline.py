@@ -15,6 +15,13 @@ the places; the trees then fit what it leaves (``learners.regressor``).
 Giving the trees the profile as an input instead does not help: they split on
 it and hold the places again (docs/training.md).
 
+The force's baseline is the same polynomial times a power of the profile's
+magnitude (``power``: the norm of the three along-profile residuals + 1 ppm,
+raised to 0.5 for a square-root target, 1 for the force itself), fitted
+without an intercept: a point force bends the nodes in proportion to it, so
+the baseline carries on in proportion beyond the largest force the offline
+contacts pressed, where trees hold the largest value they were shown.
+
 The same function goes into the ONNX graph (:meth:`ProfileBaseline.add_to`),
 in float64 and cast to float32 once, which the runner reproduces
 (``online.predictor.parse_regressor``); only elementwise arithmetic, ``Gather``,
@@ -41,6 +48,10 @@ OPS = (
     "Gather", "Cast", "Gather", "Gather", "MatMul", "MatMul", "Mul", "Mul", "Add", "Sqrt", "Add", "Div", "Div", "Mul", "Mul", "Add",
     "Mul", "MatMul", "Sqrt", "Add", "Div", "Sub", "Div", "Pad", "Gather", "Gather", "Gather", "Mul", "Mul", "MatMul", "Cast",
 )
+#: the op types with a magnitude ``power``: each term times Pow(the profile's norm + 1, power)
+OPS_WEIGHTED = OPS[:-2] + ("Pow", "Mul") + OPS[-2:]
+#: the powers of the magnitude a baseline may carry (0: none, the location's)
+POWERS = (0.0, 0.5, 1.0)
 
 
 def residual_columns(columns: Sequence[str]) -> list[int] | None:
@@ -55,42 +66,72 @@ def residual_columns(columns: Sequence[str]) -> list[int] | None:
 def along_profile(residuals: np.ndarray) -> np.ndarray:
     """(n, 3): each node's residual (n, 6: x, y per node, ppm) along the
     direction of their sum, over the norm of the three + 1 ppm; the ONNX graph's arithmetic."""
+    return profile_and_magnitude(residuals)[0]
+
+
+def profile_and_magnitude(residuals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`along_profile` and the norm + 1 ppm it divides by ((n, 1), ppm)."""
     r = np.asarray(residuals, dtype=np.float64)
     rx, ry = r[:, 0::2], r[:, 1::2]
     tx, ty = rx @ np.ones((NODES, 1)), ry @ np.ones((NODES, 1))
     tn = np.sqrt(tx * tx + ty * ty) + 1.0
     p = rx * (tx / tn) + ry * (ty / tn)
-    return p / (np.sqrt((p * p) @ np.ones((NODES, 1))) + 1.0)
+    sn = np.sqrt((p * p) @ np.ones((NODES, 1))) + 1.0
+    return p / sn, sn
 
 
 class ProfileBaseline:
     """The location as a polynomial of degree ``degree`` of :func:`along_profile`,
     ridge-fitted (``alpha``, on the standardised profile) on the residual
-    columns ``columns`` of the regressor's input."""
+    columns ``columns`` of the regressor's input; with ``power`` > 0 (a
+    force), each term times the profile's magnitude to that power, no intercept."""
 
-    def __init__(self, columns: Sequence[int], degree: int = 3, alpha: float = 1.0) -> None:
+    def __init__(self, columns: Sequence[int], degree: int = 3, alpha: float = 1.0, power: float = 0.0) -> None:
         if len(columns) != 2 * NODES:
             raise ModelError(f"a profile baseline reads {2 * NODES} residual columns (x, y per node), got {len(columns)}")
         if not 1 <= degree <= MAX_DEGREE:
             raise ModelError(f"a profile baseline's degree is 1 to {MAX_DEGREE} (the ONNX graph's products of three), got {degree}")
+        if float(power) not in POWERS:
+            raise ModelError(f"a profile baseline's magnitude power is one of {', '.join(f'{p:g}' for p in POWERS)}, got {power}")
         self.columns = [int(c) for c in columns]
         self.degree = int(degree)
         self.alpha = float(alpha)
+        self.power = float(power)
         self._pipe: Any = None
+
+    def copy(self) -> ProfileBaseline:
+        """An unfitted baseline of the same kind."""
+        return ProfileBaseline(self.columns, self.degree, self.alpha, self.power)
+
+    def _design(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return profile_and_magnitude(np.asarray(X)[:, self.columns])
 
     def fit(self, X: np.ndarray, y: np.ndarray) -> ProfileBaseline:
         from sklearn.linear_model import Ridge
         from sklearn.pipeline import make_pipeline
         from sklearn.preprocessing import PolynomialFeatures, StandardScaler
 
-        self._pipe = make_pipeline(StandardScaler(), PolynomialFeatures(self.degree), Ridge(alpha=self.alpha))
-        self._pipe.fit(along_profile(np.asarray(X)[:, self.columns]), np.asarray(y, dtype=np.float64))
+        profile, magnitude = self._design(X)
+        y = np.asarray(y, dtype=np.float64)
+        if self.power == 0.0:
+            self._pipe = make_pipeline(StandardScaler(), PolynomialFeatures(self.degree), Ridge(alpha=self.alpha))
+            self._pipe.fit(profile, y)
+            return self
+        # the terms, each times the magnitude's power: the ridge weighs them, with no intercept
+        self._pipe = make_pipeline(StandardScaler(), PolynomialFeatures(self.degree), Ridge(alpha=self.alpha, fit_intercept=False))
+        scaler, poly, ridge = (step for _, step in self._pipe.steps)
+        terms = poly.fit_transform(scaler.fit_transform(profile))
+        ridge.fit(terms * magnitude**self.power, y)
         return self
 
     def predict(self, X: np.ndarray) -> np.ndarray:
         if self._pipe is None:
             raise ModelError("profile baseline: not fitted")
-        return np.asarray(self._pipe.predict(along_profile(np.asarray(X)[:, self.columns])), dtype=np.float64)
+        profile, magnitude = self._design(X)
+        if self.power == 0.0:
+            return np.asarray(self._pipe.predict(profile), dtype=np.float64)
+        scaler, poly, ridge = (step for _, step in self._pipe.steps)
+        return np.asarray(ridge.predict(poly.transform(scaler.transform(profile)) * magnitude**self.power), dtype=np.float64)
 
     def terms(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(mean, scale, factors, coef)``: z = (profile - mean) / scale; each
@@ -109,7 +150,7 @@ class ProfileBaseline:
 
     def to_dict(self) -> dict[str, Any]:
         """What metadata.json records (the columns by index of the regressor's input)."""
-        return {"kind": "residual_profile_polynomial", "degree": self.degree, "alpha": self.alpha, "columns": self.columns}
+        return {"kind": "residual_profile_polynomial", "degree": self.degree, "alpha": self.alpha, "power": self.power, "columns": self.columns}
 
     def add_to(self, model: Any, trees: str, output: str) -> None:
         """``output`` := ``trees`` (the ensemble's float32 sum, [N, 1]) + the
@@ -125,6 +166,8 @@ class ProfileBaseline:
             "mean": mean, "scale": scale, "pads": np.asarray([0, 0, 0, 1], np.int64), "padv": np.asarray(1.0),
             "f0": factors[:, 0].copy(), "f1": factors[:, 1].copy(), "f2": factors[:, 2].copy(), "coef": coef.reshape(-1, 1),
         }
+        if self.power:
+            consts["power"] = np.asarray(self.power)
         for name, value in consts.items():
             g.initializer.append(numpy_helper.from_array(value, f"{p}_{name}"))
         input_name = g.input[0].name
@@ -163,7 +206,10 @@ class ProfileBaseline:
         node("Gather", ["z1", "f2"], "g2", axis=1)
         node("Mul", ["g0", "g1"], "g01")
         node("Mul", ["g01", "g2"], "terms")
-        node("MatMul", ["terms", "coef"], "value")
+        if self.power:
+            node("Pow", ["sn", "power"], "w")
+            node("Mul", ["terms", "w"], "wterms")
+        node("MatMul", ["wterms" if self.power else "terms", "coef"], "value")
         node("Cast", ["value"], "value32", to=TensorProto.FLOAT)
         g.node.append(helper.make_node("Add", [trees, f"{p}_value32"], [output], name=f"{output}_plus_baseline"))
         defaults = [o for o in model.opset_import if o.domain in ("", "ai.onnx")]

@@ -47,6 +47,12 @@ class RegressionConfig(Section):
     location_baseline: Literal["none", "residual_profile"] = "residual_profile"
     baseline_degree: int = Field(default=3, ge=1, le=3)
     baseline_alpha: float = Field(default=1.0, gt=0)
+    # residual_magnitude: the force regressor's trees correct the cable
+    # residuals' magnitude (to the power 0.5 with force_transform: sqrt) times a
+    # ridge-fitted polynomial of their profile (learners.baseline; chosen out of
+    # fold, docs/training.md); none: the trees fit the force itself
+    force_baseline: Literal["none", "residual_magnitude"] = "residual_magnitude"
+    force_baseline_degree: int = Field(default=2, ge=1, le=3)
 
 
 class ModelConfig(Section):

@@ -60,7 +60,7 @@ class Regressor:
             raise ModelError(f"{library} regressor: unknown target transform {transform!r}; one of {', '.join(TRANSFORMS)}")
         self.transform = transform
         # a fresh copy: every fit (each fold's) fits its own
-        self.baseline = None if baseline is None else ProfileBaseline(baseline.columns, baseline.degree, baseline.alpha)
+        self.baseline = None if baseline is None else baseline.copy()
         if not trees and baseline is None:
             raise ModelError(f"{library} regressor: without trees it needs a baseline")
         self.trees = bool(trees)

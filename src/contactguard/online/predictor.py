@@ -136,13 +136,15 @@ class Forest:
 class Baseline:
     """``learners.baseline.ProfileBaseline`` as its graph holds it: the six
     residual columns, the profile's standardisation, each term's three factors
-    (index 3: the constant 1) and the terms' weights."""
+    (index 3: the constant 1), the terms' weights and the magnitude's power."""
 
     columns: np.ndarray  # int64 (6,)
     mean: np.ndarray  # float64 (3,)
     scale: np.ndarray  # float64 (3,)
     factors: np.ndarray  # int64 (T, 3)
     coef: np.ndarray  # float64 (T,)
+    # each term times (the profile's norm + 1 ppm) ** power; 0: none (the location's)
+    power: float = 0.0
 
 
 def parse_forest(onnx_bytes: bytes) -> Forest:
@@ -219,11 +221,12 @@ def parse_regressor(onnx_bytes: bytes, output: str) -> Forest:
 
 def _baseline_of(g, name: str) -> tuple[str, Baseline | None]:  # noqa: ANN001 (onnx GraphProto)
     """``(trees, baseline)`` where ``name`` = Add(trees, the profile baseline's
-    value) as ``learners.baseline`` writes it; ``(name, None)`` for any other
-    graph; raises :class:`Unavailable` for a baseline of another shape."""
+    value) as ``learners.baseline`` writes it (with or without its magnitude's
+    power); ``(name, None)`` for any other graph; raises :class:`Unavailable`
+    for a baseline of another shape."""
     from onnx import numpy_helper
 
-    from contactguard.learners.baseline import NODES, OPS
+    from contactguard.learners.baseline import NODES, OPS, OPS_WEIGHTED, POWERS
 
     producer = {out: n for n in g.node for out in n.output}
     add = producer.get(name)
@@ -242,19 +245,24 @@ def _baseline_of(g, name: str) -> tuple[str, Baseline | None]:  # noqa: ANN001 (
         seen[id(n)] = n
         stack += [producer[i] for i in n.input if i in producer]
     nodes = sorted(seen.values(), key=lambda n: order[id(n)])
-    if tuple(n.op_type for n in nodes) != OPS or nodes[0].input[0] != g.input[0].name:  # type: ignore[attr-defined]
-        raise Unavailable("the location baseline's graph is not the one learners.baseline writes")
+    ops = tuple(n.op_type for n in nodes)  # type: ignore[attr-defined]
+    if ops not in (OPS, OPS_WEIGHTED) or nodes[0].input[0] != g.input[0].name:  # type: ignore[attr-defined]
+        raise Unavailable("the profile baseline's graph is not the one learners.baseline writes")
+    weighted = ops == OPS_WEIGHTED
     init = {t.name: numpy_helper.to_array(t) for t in g.initializer}
     # each node's tensor inputs: the previous nodes' outputs (by position) or constants
     out_at = {str(o): k for k, n in enumerate(nodes) for o in n.output}  # type: ignore[attr-defined]
     wiring = {
         1: [0], 2: [1], 3: [1], 4: [2], 5: [3], 6: [4, 4], 7: [5, 5], 8: [6, 7], 9: [8], 10: [9], 11: [4, 10], 12: [5, 10], 13: [2, 11],
         14: [3, 12], 15: [13, 14], 16: [15, 15], 17: [16], 18: [17], 19: [18], 20: [15, 19], 21: [20], 22: [21], 23: [22], 24: [23],
-        25: [23], 26: [23], 27: [24, 25], 28: [27, 26], 29: [28], 30: [29],
+        25: [23], 26: [23], 27: [24, 25], 28: [27, 26],
     }
+    # the value: MatMul(terms, coef), or MatMul(terms * Pow(norm + 1, power), coef); then Cast
+    wiring |= {29: [19], 30: [28, 29], 31: [30], 32: [31]} if weighted else {29: [28], 30: [29]}
+    value = 31 if weighted else 29
     try:
         if any([out_at.get(str(i)) for i in nodes[k].input if str(i) in out_at] != want for k, want in wiring.items()):  # type: ignore[attr-defined]
-            raise Unavailable("the location baseline's nodes are not wired as learners.baseline writes them")
+            raise Unavailable("the profile baseline's nodes are not wired as learners.baseline writes them")
 
         def const(k: int, j: int = 1) -> np.ndarray:
             return np.asarray(init[nodes[k].input[j]])  # type: ignore[attr-defined]
@@ -264,20 +272,23 @@ def _baseline_of(g, name: str) -> tuple[str, Baseline | None]:  # noqa: ANN001 (
             10: np.ones(1), 17: np.ones((NODES, 1)), 19: np.ones(1), 23: np.asarray([0, 0, 0, 1]),
         }
         if any(not np.array_equal(const(k), v) for k, v in expected.items()) or const(23, 2).shape != () or float(const(23, 2)) != 1.0:
-            raise Unavailable("the location baseline's constants are not the ones learners.baseline writes")
-        columns, mean, scale, coef = const(0), const(21), const(22), const(29)
+            raise Unavailable("the profile baseline's constants are not the ones learners.baseline writes")
+        columns, mean, scale, coef = const(0), const(21), const(22), const(value)
         factors = np.stack([const(24), const(25), const(26)], axis=1)
+        power = const(29) if weighted else np.asarray(0.0)
     except KeyError as missing:
-        raise Unavailable(f"the location baseline reads {missing} as a computed value, not a constant") from None
+        raise Unavailable(f"the profile baseline reads {missing} as a computed value, not a constant") from None
     n_in = _input_width(g)
     if (
         columns.shape != (2 * NODES,) or (n_in is not None and not 0 <= columns.min() <= columns.max() < n_in)
         or mean.shape != (NODES,) or scale.shape != (NODES,) or factors.ndim != 2 or factors.shape[1] != 3
         or not 0 <= factors.min() <= factors.max() <= NODES or coef.shape != (len(factors), 1)
+        or power.shape != () or float(power) not in POWERS or (weighted and float(power) == 0.0)
     ):
-        raise Unavailable("the location baseline's constants have other shapes than learners.baseline writes")
+        raise Unavailable("the profile baseline's constants have other shapes than learners.baseline writes")
     return str(add.input[0]), Baseline(
-        columns.astype(np.int64), mean.astype(np.float64), scale.astype(np.float64), factors.astype(np.int64), coef.reshape(-1).astype(np.float64)
+        columns.astype(np.int64), mean.astype(np.float64), scale.astype(np.float64), factors.astype(np.int64),
+        coef.reshape(-1).astype(np.float64), float(power),
     )
 
 
@@ -473,9 +484,10 @@ def _walk_complete_raw(feature, threshold, leaves, depth, base, x):  # noqa: ANN
 
 
 @njit(cache=True, nogil=True)
-def _profile_baseline(x, columns, mean, scale, factors, coef, z):  # noqa: ANN001, ANN202 (numba types)
+def _profile_baseline(x, columns, mean, scale, factors, coef, power, z):  # noqa: ANN001, ANN202 (numba types)
     """``learners.baseline``'s value for row ``x``, in float64 as its graph
-    computes it (``z``: a scratch buffer of 4, its last entry the constant 1)."""
+    computes it (``z``: a scratch buffer of 4, its last entry the constant 1;
+    ``power`` > 0: each term times the norm + 1 to it, as the graph's ``Pow``)."""
     tx = np.float64(x[columns[0]]) + np.float64(x[columns[2]]) + np.float64(x[columns[4]])
     ty = np.float64(x[columns[1]]) + np.float64(x[columns[3]]) + np.float64(x[columns[5]])
     tn = np.sqrt(tx * tx + ty * ty) + 1.0
@@ -490,8 +502,13 @@ def _profile_baseline(x, columns, mean, scale, factors, coef, z):  # noqa: ANN00
         z[k] = (z[k] / sn - mean[k]) / scale[k]
     z[3] = 1.0
     v = 0.0
+    if power == 0.0:
+        for t in range(coef.shape[0]):
+            v += coef[t] * (z[factors[t, 0]] * z[factors[t, 1]] * z[factors[t, 2]])
+        return v
+    w = sn**power
     for t in range(coef.shape[0]):
-        v += coef[t] * (z[factors[t, 0]] * z[factors[t, 1]] * z[factors[t, 2]])
+        v += coef[t] * (z[factors[t, 0]] * z[factors[t, 1]] * z[factors[t, 2]] * w)
     return v
 
 
@@ -525,7 +542,7 @@ class BaselineOutput:
         self.predict()  # the JIT (or numba's cache load) now
 
     def predict(self) -> float:
-        b = _profile_baseline(self.x, self._columns, self._b.mean, self._b.scale, self._factors, self._b.coef, self._z)
+        b = _profile_baseline(self.x, self._columns, self._b.mean, self._b.scale, self._factors, self._b.coef, self._b.power, self._z)
         return float(np.float32(np.float32(self.walk.predict()) + np.float32(b)))
 
 

@@ -78,12 +78,15 @@ def transform_of(name: str, cfg: RegressionConfig) -> str:
 def baseline_of(name: str, columns: list[str], cfg: RegressionConfig) -> tuple[ProfileBaseline | None, dict[str, Any]]:
     """The ``name`` regressor's baseline on inputs named ``columns``, and what
     metadata.json says of it (why none, where none)."""
-    if name != "location" or cfg.location_baseline == "none":
+    if (cfg.location_baseline if name == "location" else cfg.force_baseline) == "none":
         return None, {"kind": "none"}
     at = residual_columns(columns)
     if at is None:
         return None, {"kind": "none", "why": "the inputs have no cable residuals (align.features.actuation_signals: cable_residual)"}
-    baseline = ProfileBaseline(at, cfg.baseline_degree, cfg.baseline_alpha)
+    if name == "location":
+        baseline = ProfileBaseline(at, cfg.baseline_degree, cfg.baseline_alpha)
+    else:  # in the units the trees fit: a force's square root grows as the magnitude's
+        baseline = ProfileBaseline(at, cfg.force_baseline_degree, cfg.baseline_alpha, power=0.5 if transform_of(name, cfg) == "sqrt" else 1.0)
     return baseline, baseline.to_dict() | {"reads": [columns[i] for i in at]}
 
 
