@@ -13,8 +13,12 @@ record). Also the baseline alone for degrees 1-3 and three ridge strengths
 (where the default's degree and alpha come from), and per library what
 ``select_rule`` keeps of the baseline alone and the trees on it (``rule``:
 each candidate's per-fold mean |error| and the choice). Errors against the vision
-labels (what the search reads, mm) and against the simulator's truth. Offline
-sessions only.
+labels (what the search reads, mm) and against the simulator's truth. And
+what the profile can tell (``profile_by_arc_length``): per 2.5 mm of the
+vision label's arc length, the median profile and its spread (median
+absolute deviation per node), and how far the next bin's median lies in
+units of that spread; where it is under 1 the profile hardly tells the two
+apart. Offline sessions only.
 
 Usage (after ``dvc repro``; about a minute and a half on two cores):
     python analysis/location_baseline.py [--out reports/analysis/location_baseline.json]
@@ -37,6 +41,27 @@ from contactguard.training.regression import choose, error_stats, fold_of, out_o
 from contactguard.tuning.data import load_offline, sample_rows
 
 LIBRARIES = ("sklearn_gbm", "sklearn_hist", "xgboost", "lightgbm")
+
+
+def profile_by_arc_length(profile: np.ndarray, s_mm: np.ndarray, bin_mm: float = 2.5, min_rows: int = 20) -> list[dict[str, Any]]:
+    """Per ``bin_mm`` of ``s_mm`` with at least ``min_rows`` rows: the median
+    profile, its spread (the median absolute deviation per node) and the
+    distance to the next such bin's median over the mean of their spreads' norms."""
+    rows: list[dict[str, Any]] = []
+    for lo in np.arange(np.floor(s_mm.min() / bin_mm) * bin_mm, s_mm.max() + 1e-9, bin_mm):
+        inside = (s_mm >= lo) & (s_mm < lo + bin_mm)
+        if inside.sum() < min_rows:
+            continue
+        med = np.median(profile[inside], axis=0)
+        mad = np.median(np.abs(profile[inside] - med), axis=0)
+        rows.append({"s_lo_mm": float(lo), "s_hi_mm": float(lo + bin_mm), "n": int(inside.sum()),
+                     "median": np.round(med, 3).tolist(), "spread": np.round(mad, 3).tolist()})
+    for a, b in zip(rows, rows[1:], strict=False):
+        gap = float(np.linalg.norm(np.subtract(b["median"], a["median"])))
+        a["to_next_in_spreads"] = round(gap / max(0.5 * (np.linalg.norm(a["spread"]) + np.linalg.norm(b["spread"])), 1e-9), 2)
+    if rows:
+        rows[-1]["to_next_in_spreads"] = None
+    return rows
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -68,6 +93,10 @@ def main(argv: list[str] | None = None) -> int:
             out["truth"] = error_stats(pred[ok] - gt[ok])
         return out
 
+    profile = profile_by_arc_length(along_profile(X[:, at]), y)
+    for row in profile:
+        print(f"profile at {row['s_lo_mm']:g}-{row['s_hi_mm']:g} mm ({row['n']} rows): median {row['median']}, spread {row['spread']}, "
+              f"next bin {row['to_next_in_spreads']} spreads away", flush=True)
     results: list[dict[str, Any]] = []
     alone: list[dict[str, Any]] = []
     for degree in (1, 2, 3):
@@ -107,7 +136,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{library:12s} {cfg.select_rule} keeps {kept} (per-fold {cfg.select_by}: {rule[library]['candidates']})", flush=True)
     write_json_atomically(
         {"rows": int(len(y)), "folds": cfg.group_folds, "baseline": {"degree": cfg.baseline_degree, "alpha": cfg.baseline_alpha},
-         "baseline_alone": alone, "results": results, "select_rule": cfg.select_rule, "rule": rule},
+         "baseline_alone": alone, "results": results, "select_rule": cfg.select_rule, "rule": rule,
+         "profile_by_arc_length": profile},
         args.out,
     )
     print(f"wrote {args.out}")

@@ -1,4 +1,4 @@
-"""A smooth location baseline the location regressor's trees correct.
+"""The smooth baselines the location and force regressors' trees correct.
 
 Trees give back the values they were shown: between the places the offline
 contacts touched they hold the nearest one, and that is where most of the
@@ -24,8 +24,9 @@ contacts pressed, where trees hold the largest value they were shown.
 
 The same function goes into the ONNX graph (:meth:`ProfileBaseline.add_to`),
 in float64 and cast to float32 once, which the runner reproduces
-(``online.predictor.parse_regressor``); only elementwise arithmetic, ``Gather``,
-``Pad`` and ``MatMul``, whose meaning no opset since 13 changes (a graph
+(``online.predictor.parse_regressor``); only elementwise arithmetic (``Pow``
+with a constant exponent for the force's), ``Gather``, ``Pad`` and ``MatMul``,
+whose meaning no opset since 13 changes (a graph
 below 13, as onnxmltools writes LightGBM's, is raised to it).
 """
 

@@ -16,9 +16,10 @@ clipped sum, ``max(sum, 0) ** 2``, natively and in the ONNX graph (the tree
 ensemble, then ``Relu`` and ``Mul`` of that by itself, which the runner's walk
 reproduces: ``online.predictor.parse_regressor``).
 
-``baseline`` (a :class:`~contactguard.learners.baseline.ProfileBaseline`, the
-location's): the trees fit what a smooth function of the cable residuals'
-profile leaves of the (transformed) target, and the output is their sum plus
+``baseline`` (a :class:`~contactguard.learners.baseline.ProfileBaseline`: the
+location's, or the force's with a power of the residuals' magnitude): the
+trees fit what a smooth function of the cable residuals' profile leaves of
+the (transformed) target, and the output is their sum plus
 it, natively and in the graph (the ensemble, then ``Add`` of the baseline's
 float64 value cast to float32). With ``trees=False`` the output is the
 baseline alone (the graph's ensemble is one leaf of 0, so the runner walks it

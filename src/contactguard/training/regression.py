@@ -6,13 +6,15 @@ arc length (``label_s_mm``: what a lab has, never the simulator's truth), the
 force regressor the recording's force topic (``gt_force_n``; no force label in
 the dataset, no force model). Which configuration: by the out-of-fold
 error (``model.regression.select_by``, ``select_rule``: the simplest within
-one standard error of the smallest) of a small grid (and the location's
+one standard error of the smallest) of a small grid (and each target's
 baseline alone), by GroupKFold over
 placements on a seeded subset of at most ``max_rows`` contact rows (the force
 regressor fits the force's square root, ``model.regression.force_transform``,
 its errors measured on the force itself; the location regressor's trees
 correct a smooth baseline of the cable residuals' profile,
-``model.regression.location_baseline``, ``learners.baseline``); then one
+``model.regression.location_baseline``, the force regressor's that profile's
+baseline times a power of the residuals' magnitude,
+``model.regression.force_baseline``, ``learners.baseline``); then one
 fit on at most ``fit_max_rows`` of them, exported to ONNX and checked against the native
 model (``learners.regressor.check_parity``). The exports join the
 classifier's ``model.onnx`` (``merge_outputs``) in ``fit.fit_model``.
@@ -188,7 +190,8 @@ def fit_target(library: str, name: str, data: OfflineData, cfg: RegressionConfig
         "unit": unit,
         # sqrt: the trees fit the label's square root, the output is max(their sum, 0) ** 2
         "transform": transform,
-        # residual_profile_polynomial: the trees fit what it leaves (learners.baseline)
+        # residual_profile_polynomial (power 0: the location's; 0.5: the force's
+        # square root's): the trees fit what it leaves (learners.baseline)
         "baseline": baseline_info,
         "trained_on": "offline samples the camera labels a contact, with a finite label",
         "n_train": int(len(fit_rows)),
