@@ -332,6 +332,14 @@ evaluate:
     cm_length_mm: 35.0
     force_min_n: 0.2
     bin_mm: 2.5
+    force_bins_n:
+    - 0.0
+    - 0.05
+    - 0.1
+    - 0.2
+    - 0.5
+    - 1.0
+    - 2.0
   sample_threshold: 0.5
   roc_points: 200
   promote: auto

@@ -29,11 +29,14 @@ intervals:
   n_resamples: 2000
   seed: 0
 # contact location and force (evaluation/location.py): errors in % of the CM's
-# length; force errors on true contacts above force_min_n; the figure's bins
+# length; force errors on true contacts above force_min_n (and the location
+# there too, ground_truth_above_force_min); the figure's bins; the location
+# error by true force, from these lower edges (N), the last open above
 location:
   cm_length_mm: 35.0
   force_min_n: 0.2
   bin_mm: 2.5
+  force_bins_n: [0.0, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0]
 sample_threshold: 0.5
 roc_points: 200
 # who moves the aliases champion/candidate (every model is registered anyway):

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+import pytest
 
-from contactguard.evaluation.config import EvaluateConfig
-from contactguard.evaluation.location import error_by_arc_length, evaluate_targets, multiset_percentile
+from contactguard.evaluation.config import EvaluateConfig, LocationConfig
+from contactguard.evaluation.location import error_by_arc_length, error_by_force, evaluate_targets, multiset_percentile
 
 
 def _table() -> pd.DataFrame:
@@ -56,6 +57,28 @@ def test_error_by_arc_length_bins_the_true_location() -> None:
     by_lo = {b["s_lo_mm"]: b for b in bins}
     assert set(by_lo) == {10.0, 20.0, 30.0, 32.5}
     assert abs(by_lo[30.0]["median_abs_mm"] - 2.0) < 1e-9 and abs(by_lo[20.0]["median_abs_mm"] - 0.1) < 1e-9
+
+
+def test_the_location_error_is_also_read_by_true_force_and_above_the_force_floor() -> None:
+    """A graze is placed worse than a press: by true force, and the location
+    on the contacts the force's figures count (above 0.2 N) beside every contact's."""
+    table = _table()
+    table["gt_force_n"] *= 0.25  # each session's first contact 0.08-0.2 N, its second 0.3-0.43 N
+    force = table["gt_force_n"].to_numpy()
+    # 4 mm off below 0.2 N, 0.5 mm above
+    location = table["gt_s_mm"].fillna(0.0).to_numpy() + np.where(force < 0.2, 4.0, 0.5)
+    bins = error_by_force(table, location, [0.0, 0.2, 0.35])
+    assert [(b["force_lo_n"], b["force_hi_n"]) for b in bins] == [(0.0, 0.2), (0.2, 0.35), (0.35, None)]
+    assert [b["median_abs_mm"] for b in bins] == [4.0, 0.5, 0.5]
+    contact = (table["gt_contact"] == 1).to_numpy()
+    assert sum(b["n"] for b in bins) == contact.sum() and abs(sum(b["share"] for b in bins) - 1.0) < 1e-12
+    out = evaluate_targets(table, {"location": location}, EvaluateConfig())
+    pressed = out["ground_truth_above_force_min"]
+    assert pressed["force_min_n"] == 0.2 and pressed["overall"]["n"] == int((contact & (force > 0.2)).sum())
+    assert abs(pressed["overall"]["median_abs_mm"] - 0.5) < 1e-9
+    assert error_by_force(table.drop(columns="gt_force_n"), location, [0.0]) == []
+    with pytest.raises(ValueError, match="force_bins_n must increase"):
+        LocationConfig(force_bins_n=[0.5, 0.1])
 
 
 def test_the_event_bootstrap_reads_each_draw_as_numpy_reads_the_concatenated_draw() -> None:

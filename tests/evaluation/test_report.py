@@ -51,3 +51,17 @@ def test_the_card_says_when_the_force_is_a_magnitude_baseline() -> None:
     linear = {**baseline, "power": 1.0}
     text = "\n".join(model_card_location_section(_result("none", force_baseline=linear), []))
     assert "force `150` trees of depth `3` correcting the cable residuals' magnitude times a degree-2 polynomial of their profile" in text
+
+
+def test_the_card_says_how_the_location_error_grows_as_the_force_falls() -> None:
+    result = _result("sqrt")
+    loc = result.evaluation.metrics["location"]
+    loc["ground_truth_above_force_min"] = {"force_min_n": 0.2, "overall": {"median_abs_mm": 0.9, "median_abs_mm_ci95": [0.8, 1.0], "p90_abs_mm": 2.4}}
+    loc["error_by_force"] = {
+        "0-0.2N": {"force_lo_n": 0.0, "force_hi_n": 0.2, "n": 10, "share": 0.13, "median_abs_mm": 3.1, "p90_abs_mm": 8.0},
+        "0.2+N": {"force_lo_n": 0.2, "force_hi_n": None, "n": 67, "share": 0.87, "median_abs_mm": 0.9, "p90_abs_mm": 2.4},
+    }
+    text = "\n".join(model_card_location_section(result, []))
+    assert "On the true contacts above 0.2 N (those the force figures count) the location reads 0.90 [0.80, 1.00] mm median, p90 2.40" in text
+    assert "0-0.2 N 3.10 / 8.00 mm (13 %); 0.2+ N 0.90 / 2.40 mm (87 %)" in text
+    assert "On the true contacts above" not in "\n".join(model_card_location_section(_result("sqrt"), []))

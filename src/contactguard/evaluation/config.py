@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, field_validator
 
 from contactguard.section import Section
 
@@ -57,6 +57,15 @@ class LocationConfig(Section):
     force_min_n: float = Field(default=0.2, ge=0)
     # the error-by-arc-length figure's bins (mm)
     bin_mm: float = Field(default=2.5, gt=0)
+    # the location error by true force: the bins' lower edges (N), the last open above
+    force_bins_n: list[float] = Field(default=[0.0, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0], min_length=1)
+
+    @field_validator("force_bins_n")
+    @classmethod
+    def _increasing(cls, v: list[float]) -> list[float]:
+        if any(b <= a for a, b in zip(v, v[1:])) or v[0] < 0:
+            raise ValueError(f"evaluate.location.force_bins_n must increase from 0 or more, got {v}")
+        return v
 
 
 class EvaluateConfig(Section):

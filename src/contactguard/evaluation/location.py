@@ -15,7 +15,11 @@ the base) and a ``force`` output (N) beside the collision probability
 Samples 10 ms apart within one contact are not independent: the intervals are
 percentile bootstraps over contact events (runs of the reference's contact),
 resampled whole. ``error_by_arc_length`` bins the location error by the true
-arc length (what the sensor cannot tell, and where).
+arc length (what the sensor cannot tell, and where), ``error_by_force`` by
+the true force (a graze bends the nodes a few ppm: where noise and the cables'
+share weigh most), and ``ground_truth_above_force_min`` is the location
+against the truth on the true contacts the force's figures count (above
+``force_min_n``), beside the one on every true contact.
 """
 
 from __future__ import annotations
@@ -139,6 +143,13 @@ def evaluate_targets(table: pd.DataFrame, values: dict[str, np.ndarray], cfg: Ev
             rows = np.nonzero(inside)[0]
             ev = _events(sid, inside)[rows]
             out[ref] = _by_kind(table, s[rows] - truth[rows], rows, ev, cfg.intervals, "mm", lc.cm_length_mm)
+            if ref == "ground_truth" and "gt_force_n" in table.columns:
+                pressed = inside & (table["gt_force_n"].to_numpy(np.float64) > lc.force_min_n)
+                if pressed.any():
+                    rows = np.nonzero(pressed)[0]
+                    ev = _events(sid, pressed)[rows]
+                    block = _by_kind(table, s[rows] - truth[rows], rows, ev, cfg.intervals, "mm", lc.cm_length_mm)
+                    out["ground_truth_above_force_min"] = block | {"force_min_n": lc.force_min_n}
     if "force" in values and "gt_force_n" in table.columns:
         f_true = table["gt_force_n"].to_numpy(np.float64)
         inside = (table["gt_contact"].to_numpy() == 1) & np.isfinite(f_true) & (f_true > lc.force_min_n) & np.isfinite(values["force"])
@@ -168,6 +179,24 @@ def error_by_arc_length(table: pd.DataFrame, s_mm: np.ndarray, bin_mm: float, cm
         m = (s >= lo) & ((s < hi) | (hi >= cm_length_mm) & (s <= hi))
         if m.any():
             out.append({"s_lo_mm": float(lo), "s_hi_mm": float(hi), "n": int(m.sum()),
+                        "median_abs_mm": float(np.median(err[m])), "p90_abs_mm": float(np.quantile(err[m], 0.9))})
+    return out
+
+
+def error_by_force(table: pd.DataFrame, s_mm: np.ndarray, edges_n: list[float]) -> list[dict[str, float]]:
+    """|location error| against the truth on true contacts, in bins of the true
+    force between ``edges_n`` (N; the last bin open above, its ``force_hi_n``
+    None); [] without a force label."""
+    if "gt_force_n" not in table.columns or "gt_s_mm" not in table.columns:
+        return []
+    truth, force = table["gt_s_mm"].to_numpy(np.float64), table["gt_force_n"].to_numpy(np.float64)
+    inside = (table["gt_contact"].to_numpy() == 1) & np.isfinite(truth) & np.isfinite(force) & np.isfinite(s_mm)
+    err, f = np.abs(s_mm[inside] - truth[inside]), force[inside]
+    out = []
+    for lo, hi in zip(edges_n, [*edges_n[1:], np.inf], strict=True):
+        m = (f >= lo) & (f < hi)
+        if m.any():
+            out.append({"force_lo_n": float(lo), "force_hi_n": float(hi) if np.isfinite(hi) else None, "n": int(m.sum()), "share": float(m.mean()),
                         "median_abs_mm": float(np.median(err[m])), "p90_abs_mm": float(np.quantile(err[m], 0.9))})
     return out
 

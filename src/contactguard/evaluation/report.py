@@ -532,6 +532,17 @@ def model_card_location_section(result: LibraryResult, results: list[LibraryResu
         ["kind", "location median (mm)", "p90 (mm)", "median (% of CM)", "vs vision: median (mm)", "force median (N)", "force median (%)"],
         rows,
     )
+    pressed = (loc.get("ground_truth_above_force_min") or {}).get("overall")
+    by_force = loc.get("error_by_force") or {}
+    if pressed and by_force:
+        bands = "; ".join(
+            f"{b['force_lo_n']:g}{'+' if b['force_hi_n'] is None else '-' + format(b['force_hi_n'], 'g')} N "
+            f"{b['median_abs_mm']:.2f} / {b['p90_abs_mm']:.2f} mm ({100 * b['share']:.0f} %)"
+            for b in by_force.values()
+        )
+        lines += ["", f"On the true contacts above {loc['ground_truth_above_force_min']['force_min_n']:g} N (those the force figures count) "
+                  f"the location reads {_loc_cell(pressed, 'median_abs_mm')} mm median, p90 {_loc_cell(pressed, 'p90_abs_mm')}. "
+                  f"By true force (median / p90, share of the contact samples): {bands}."]
     lines += ["", "Every library, against ground truth (all kinds): " + "; ".join(
         f"{r.library} {_loc_cell(((r.evaluation.metrics.get('location') or {}).get('ground_truth') or {}).get('overall'), 'median_abs_mm')} mm"
         for r in results

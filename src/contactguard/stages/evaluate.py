@@ -15,7 +15,7 @@ from contactguard.config import load_params
 from contactguard.errors import DatasetError
 from contactguard.evaluation import plots
 from contactguard.evaluation.evaluate import check_unseen, evaluate_model, label_quality
-from contactguard.evaluation.location import error_by_arc_length, evaluate_targets
+from contactguard.evaluation.location import error_by_arc_length, error_by_force, evaluate_targets
 from contactguard.evaluation.location import figure as location_figure
 from contactguard.evaluation.publish import decide, experiment_name, log_figures, numeric_metrics, register_results
 from contactguard.evaluation.report import (
@@ -32,6 +32,11 @@ from contactguard.tracking.runs import pipeline_label, stage_run
 
 
 VISION_LOGGED = ("balanced_accuracy", "latency_median_ms", "missed_share", "false_alarms_per_min")
+
+
+def _force_band(b: dict) -> str:
+    """``0.2-0.5N``, or ``2+N`` for the open bin: error_by_force's keys."""
+    return f"{b['force_lo_n']:g}+N" if b["force_hi_n"] is None else f"{b['force_lo_n']:g}-{b['force_hi_n']:g}N"
 
 
 def _read_unseen() -> pd.DataFrame:
@@ -109,6 +114,9 @@ def main() -> None:
                 r.evaluation.metrics["location"]["error_by_arc_length"] = {
                     f"{b['s_lo_mm']:g}-{b['s_hi_mm']:g}mm": b for b in by_s
                 }
+                by_f = error_by_force(ordered, s_mm, cfg.location.force_bins_n)
+                if by_f:
+                    r.evaluation.metrics["location"]["error_by_force"] = {_force_band(b): b for b in by_f}
                 decision = np.concatenate([tr.decision for tr in r.evaluation.traces])
                 location_figure(r.library, ordered, s_mm, decision, by_s, fig_dir / f"location_{r.library}.png", cfg.location.cm_length_mm)
     with atomic_path(paths.ROC) as roc_dir:
