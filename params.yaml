@@ -269,6 +269,7 @@ model:
     location_baseline: residual_profile
     baseline_degree: 3
     baseline_alpha: 1.0
+    baseline_weight: sqrt_magnitude
     force_baseline: residual_magnitude
     force_baseline_degree: 2
 tune:

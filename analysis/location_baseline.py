@@ -9,8 +9,9 @@ regressor is the trees alone (``none``), or the trees correcting the
 ridge-fitted polynomial of the cable residuals' profile
 (``residual_profile``, ``learners.baseline``), or the trees given that profile
 as three more inputs (``profile_as_inputs``: what does not work, for the
-record). Also the baseline alone for degrees 1-3 and three ridge strengths
-(where the default's degree and alpha come from), and per library what
+record). Also the baseline alone for degrees 1-3, three ridge strengths and
+both row weights (``baseline_weight``; where the default's degree, alpha and
+weight come from), and per library what
 ``select_rule`` keeps of the baseline alone and the trees on it (``rule``:
 each candidate's per-fold mean |error| and the choice). Errors against the vision
 labels (what the search reads, mm) and against the simulator's truth. And
@@ -36,7 +37,7 @@ from contactguard import paths
 from contactguard.config import load_params
 from contactguard.io import write_json_atomically
 from contactguard.learners.base import Knobs
-from contactguard.learners.baseline import ProfileBaseline, along_profile, residual_columns
+from contactguard.learners.baseline import WEIGHTS, ProfileBaseline, along_profile, residual_columns
 from contactguard.training.regression import choose, error_stats, fold_of, out_of_fold, target_rows
 from contactguard.tuning.data import load_offline, sample_rows
 
@@ -99,17 +100,19 @@ def main(argv: list[str] | None = None) -> int:
               f"next bin {row['to_next_in_spreads']} spreads away", flush=True)
     results: list[dict[str, Any]] = []
     alone: list[dict[str, Any]] = []
-    for degree in (1, 2, 3):
-        for alpha in (0.1, 1.0, 10.0):
-            pred = np.full(len(y), np.nan)
-            for k in range(int(fold.max()) + 1):  # the folds out_of_fold uses
-                tr, te = fold != k, fold == k
-                pred[te] = ProfileBaseline(at, degree, alpha).fit(X[tr], y[tr]).predict(X[te])
-            row = {"degree": degree, "alpha": alpha, **stats(pred)}
-            if (degree, alpha) == (cfg.baseline_degree, cfg.baseline_alpha):
-                default_alone = row
-            alone.append(row)
-            print(f"baseline alone, degree {degree}, alpha {alpha:g}: median {row['vision']['median_abs']:.2f} mm, mean {row['vision']['mean_abs']:.2f}", flush=True)
+    for weight in WEIGHTS:
+        for degree in (1, 2, 3):
+            for alpha in (0.1, 1.0, 10.0):
+                pred = np.full(len(y), np.nan)
+                for k in range(int(fold.max()) + 1):  # the folds out_of_fold uses
+                    tr, te = fold != k, fold == k
+                    pred[te] = ProfileBaseline(at, degree, alpha, weight=weight).fit(X[tr], y[tr]).predict(X[te])
+                row = {"weight": weight, "degree": degree, "alpha": alpha, **stats(pred)}
+                if (weight, degree, alpha) == (cfg.baseline_weight, cfg.baseline_degree, cfg.baseline_alpha):
+                    default_alone = row
+                alone.append(row)
+                print(f"baseline alone, weight {weight}, degree {degree}, alpha {alpha:g}: median {row['vision']['median_abs']:.2f} mm, "
+                      f"mean {row['vision']['mean_abs']:.2f}, folds {np.round(row['folds'], 2).tolist()}", flush=True)
     with_profile = np.column_stack([X, along_profile(X[:, at])]).astype(np.float32)
     for library in LIBRARIES:
         for depth in cfg.max_depth:
@@ -118,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
                 if variant == "profile_as_inputs":
                     pred = out_of_fold(library, knobs, with_profile, y, groups, cfg, seed, threads)
                 else:
-                    baseline = ProfileBaseline(at, cfg.baseline_degree, cfg.baseline_alpha) if variant == "residual_profile" else None
+                    baseline = ProfileBaseline(at, cfg.baseline_degree, cfg.baseline_alpha, weight=cfg.baseline_weight) if variant == "residual_profile" else None
                     pred = out_of_fold(library, knobs, X, y, groups, cfg, seed, threads, baseline=baseline)
                 row = {"library": library, "max_depth": depth, "variant": variant, **stats(pred)}
                 results.append(row)
@@ -135,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
         rule[library] = {"candidates": {r["label"]: r["folds"] for r in search}, "kept": kept}
         print(f"{library:12s} {cfg.select_rule} keeps {kept} (per-fold {cfg.select_by}: {rule[library]['candidates']})", flush=True)
     write_json_atomically(
-        {"rows": int(len(y)), "folds": cfg.group_folds, "baseline": {"degree": cfg.baseline_degree, "alpha": cfg.baseline_alpha},
+        {"rows": int(len(y)), "folds": cfg.group_folds, "baseline": {"degree": cfg.baseline_degree, "alpha": cfg.baseline_alpha, "weight": cfg.baseline_weight},
          "baseline_alone": alone, "results": results, "select_rule": cfg.select_rule, "rule": rule,
          "profile_by_arc_length": profile},
         args.out,

@@ -50,6 +50,10 @@ regression:
   location_baseline: residual_profile
   baseline_degree: 3
   baseline_alpha: 1.0
+  # sqrt_magnitude: the location baseline's fit weighs each row by the square
+  # root of its residuals' magnitude (a graze's profile is mostly noise); chosen
+  # out of fold on the offline contacts (docs/training.md); none: alike
+  baseline_weight: sqrt_magnitude
   # residual_magnitude: the force regressor's trees correct the cable residuals'
   # magnitude (its square root, for the square-root target) times a ridge-fitted
   # quadratic of their profile, no intercept (learners/baseline.py), which carries

@@ -68,6 +68,20 @@ def test_a_force_beyond_the_largest_it_was_shown_is_estimated_in_proportion() ->
     assert np.median(alone) < 0.1
 
 
+def test_weighing_rows_by_their_magnitude_keeps_grazes_from_pulling_the_fit() -> None:
+    """Grazes (under 0.8 N here) whose residuals are mostly noise (150 ppm)
+    pull an unweighted fit off; weighed by the square root of the profile's
+    magnitude, the baseline places the presses it was not shown better."""
+    X, s, f = pressed(np.array([12.0, 24.0, 35.0]), seed=8)
+    graze = f < 0.8
+    X[graze, 1:] += np.random.default_rng(9).normal(0, 150.0, (int(graze.sum()), 6)).astype(np.float32)
+    Xt, st, ft = pressed(np.array([18.0, 30.0]), seed=10, force_n=(0.8, 2.0))
+    plain = np.median(np.abs(ProfileBaseline(range(1, 7)).fit(X, s).predict(Xt) - st))
+    weighed = np.median(np.abs(ProfileBaseline(range(1, 7), weight="sqrt_magnitude").fit(X, s).predict(Xt) - st))
+    assert weighed < 0.5 * plain
+    assert ProfileBaseline(range(1, 7), weight="sqrt_magnitude").to_dict()["weight"] == "sqrt_magnitude"
+
+
 def test_the_profile_reads_a_contact_on_either_side_of_the_bend_alike() -> None:
     X, _ = contacts(np.array([30.0]), seed=2)
     np.testing.assert_allclose(along_profile(X[:, 1:]), along_profile(-X[:, 1:]), atol=1e-12)
@@ -133,6 +147,8 @@ def test_a_baseline_of_the_wrong_shape_is_refused_in_one_line() -> None:
         ProfileBaseline(range(6), degree=4)
     with pytest.raises(ModelError, match="magnitude power is one of 0, 0.5, 1, got 2"):
         ProfileBaseline(range(6), power=2)
+    with pytest.raises(ModelError, match="row weight is one of none, sqrt_magnitude, got 'force'"):
+        ProfileBaseline(range(6), weight="force")
     X, y = contacts(np.array([20.0]), seed=5)
     with pytest.raises(ModelError, match="without trees it needs a baseline"):
         Regressor("sklearn_gbm", Knobs(), trees=False)

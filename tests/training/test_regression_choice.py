@@ -86,8 +86,9 @@ def test_the_baseline_alone_ships_as_its_export_and_says_so(monkeypatch: pytest.
     assert info["cv"]["grid"][0]["label"] == "the baseline alone" and info["cv"]["grid"][0]["complexity"] == 0
     assert info["cv"]["chosen_label"] == "the baseline alone" and info["params"] is None and info["native_params"] == {}
     assert info["baseline"]["kind"] == "residual_profile_polynomial" and info["baseline"]["reads"] == RESIDUALS[1:]
+    assert info["baseline"]["weight"] == "sqrt_magnitude"  # the location's default
     rows = regression.sample_rows(len(data.y), 1000, 1)
-    alone = ProfileBaseline(range(1, 7)).fit(data.X[rows], data.targets["label_s_mm"][rows]).predict(data.X)
+    alone = ProfileBaseline(range(1, 7), weight="sqrt_magnitude").fit(data.X[rows], data.targets["label_s_mm"][rows]).predict(data.X)
     assert np.abs(onnx_values(fitted.onnx, data.X, "location") - alone).max() <= 1e-3
 
 
@@ -129,7 +130,8 @@ def test_the_force_is_the_square_of_its_magnitude_baseline_when_the_rule_keeps_i
     info = fitted.info
     assert info["transform"] == "sqrt" and info["cv"]["chosen_label"] == "the baseline alone" and info["params"] is None
     assert info["baseline"] | {"columns": None} == {
-        "kind": "residual_profile_polynomial", "degree": 2, "alpha": 1.0, "power": 0.5, "columns": None, "reads": RESIDUALS[1:],
+        "kind": "residual_profile_polynomial", "degree": 2, "alpha": 1.0, "power": 0.5, "weight": "none", "columns": None,
+        "reads": RESIDUALS[1:],
     }
     rows = regression.sample_rows(len(data.y), 1000, 1)
     force = data.targets["gt_force_n"]

@@ -13,7 +13,10 @@ polynomial of that profile to the location (``StandardScaler``,
 the places; the trees then fit what it leaves (``learners.regressor``).
 
 Giving the trees the profile as an input instead does not help: they split on
-it and hold the places again (docs/training.md).
+it and hold the places again (docs/training.md). ``weight="sqrt_magnitude"``
+weighs each contact row in the ridge fit by the square root of the profile's
+magnitude: a graze's profile, a few tens of ppm, is mostly what the cable map
+leaves and noise, and should pull the polynomial less than a press's.
 
 The force's baseline is the same polynomial times a power of the profile's
 magnitude (``power``: the norm of the three along-profile residuals + 1 ppm,
@@ -53,6 +56,8 @@ OPS = (
 OPS_WEIGHTED = OPS[:-2] + ("Pow", "Mul") + OPS[-2:]
 #: the powers of the magnitude a baseline may carry (0: none, the location's)
 POWERS = (0.0, 0.5, 1.0)
+#: how the ridge fit weighs the rows (its value only, not the graph, depends on it)
+WEIGHTS = ("none", "sqrt_magnitude")
 
 
 def residual_columns(columns: Sequence[str]) -> list[int] | None:
@@ -85,24 +90,28 @@ class ProfileBaseline:
     """The location as a polynomial of degree ``degree`` of :func:`along_profile`,
     ridge-fitted (``alpha``, on the standardised profile) on the residual
     columns ``columns`` of the regressor's input; with ``power`` > 0 (a
-    force), each term times the profile's magnitude to that power, no intercept."""
+    force), each term times the profile's magnitude to that power, no intercept;
+    ``weight``: the rows' weights in the fit (:data:`WEIGHTS`)."""
 
-    def __init__(self, columns: Sequence[int], degree: int = 3, alpha: float = 1.0, power: float = 0.0) -> None:
+    def __init__(self, columns: Sequence[int], degree: int = 3, alpha: float = 1.0, power: float = 0.0, weight: str = "none") -> None:
         if len(columns) != 2 * NODES:
             raise ModelError(f"a profile baseline reads {2 * NODES} residual columns (x, y per node), got {len(columns)}")
         if not 1 <= degree <= MAX_DEGREE:
             raise ModelError(f"a profile baseline's degree is 1 to {MAX_DEGREE} (the ONNX graph's products of three), got {degree}")
         if float(power) not in POWERS:
             raise ModelError(f"a profile baseline's magnitude power is one of {', '.join(f'{p:g}' for p in POWERS)}, got {power}")
+        if weight not in WEIGHTS:
+            raise ModelError(f"a profile baseline's row weight is one of {', '.join(WEIGHTS)}, got {weight!r}")
         self.columns = [int(c) for c in columns]
         self.degree = int(degree)
         self.alpha = float(alpha)
         self.power = float(power)
+        self.weight = weight
         self._pipe: Any = None
 
     def copy(self) -> ProfileBaseline:
         """An unfitted baseline of the same kind."""
-        return ProfileBaseline(self.columns, self.degree, self.alpha, self.power)
+        return ProfileBaseline(self.columns, self.degree, self.alpha, self.power, self.weight)
 
     def _design(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return profile_and_magnitude(np.asarray(X)[:, self.columns])
@@ -114,15 +123,16 @@ class ProfileBaseline:
 
         profile, magnitude = self._design(X)
         y = np.asarray(y, dtype=np.float64)
+        w = np.sqrt(magnitude[:, 0]) if self.weight == "sqrt_magnitude" else None
         if self.power == 0.0:
             self._pipe = make_pipeline(StandardScaler(), PolynomialFeatures(self.degree), Ridge(alpha=self.alpha))
-            self._pipe.fit(profile, y)
+            self._pipe.fit(profile, y, ridge__sample_weight=w)
             return self
         # the terms, each times the magnitude's power: the ridge weighs them, with no intercept
         self._pipe = make_pipeline(StandardScaler(), PolynomialFeatures(self.degree), Ridge(alpha=self.alpha, fit_intercept=False))
         scaler, poly, ridge = (step for _, step in self._pipe.steps)
         terms = poly.fit_transform(scaler.fit_transform(profile))
-        ridge.fit(terms * magnitude**self.power, y)
+        ridge.fit(terms * magnitude**self.power, y, sample_weight=w)
         return self
 
     def predict(self, X: np.ndarray) -> np.ndarray:
@@ -151,7 +161,10 @@ class ProfileBaseline:
 
     def to_dict(self) -> dict[str, Any]:
         """What metadata.json records (the columns by index of the regressor's input)."""
-        return {"kind": "residual_profile_polynomial", "degree": self.degree, "alpha": self.alpha, "power": self.power, "columns": self.columns}
+        return {
+            "kind": "residual_profile_polynomial", "degree": self.degree, "alpha": self.alpha, "power": self.power,
+            "weight": self.weight, "columns": self.columns,
+        }
 
     def add_to(self, model: Any, trees: str, output: str) -> None:
         """``output`` := ``trees`` (the ensemble's float32 sum, [N, 1]) + the

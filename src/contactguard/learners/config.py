@@ -47,6 +47,10 @@ class RegressionConfig(Section):
     location_baseline: Literal["none", "residual_profile"] = "residual_profile"
     baseline_degree: int = Field(default=3, ge=1, le=3)
     baseline_alpha: float = Field(default=1.0, gt=0)
+    # sqrt_magnitude: the location baseline's ridge fit weighs each contact row by
+    # the square root of its residuals' magnitude (a graze's profile is mostly
+    # noise; chosen out of fold, docs/training.md); none: every row alike
+    baseline_weight: Literal["none", "sqrt_magnitude"] = "sqrt_magnitude"
     # residual_magnitude: the force regressor's trees correct the cable
     # residuals' magnitude (to the power 0.5 with force_transform: sqrt) times a
     # ridge-fitted polynomial of their profile (learners.baseline; chosen out of

@@ -86,7 +86,7 @@ def baseline_of(name: str, columns: list[str], cfg: RegressionConfig) -> tuple[P
     if at is None:
         return None, {"kind": "none", "why": "the inputs have no cable residuals (align.features.actuation_signals: cable_residual)"}
     if name == "location":
-        baseline = ProfileBaseline(at, cfg.baseline_degree, cfg.baseline_alpha)
+        baseline = ProfileBaseline(at, cfg.baseline_degree, cfg.baseline_alpha, weight=cfg.baseline_weight)
     else:  # in the units the trees fit: a force's square root grows as the magnitude's
         baseline = ProfileBaseline(at, cfg.force_baseline_degree, cfg.baseline_alpha, power=0.5 if transform_of(name, cfg) == "sqrt" else 1.0)
     return baseline, baseline.to_dict() | {"reads": [columns[i] for i in at]}
