@@ -21,9 +21,13 @@ and on the eleventh's):
     dvc exp run --temp -n seed11-blind -S sim.seed=11
     dvc exp run --temp -n seed11-trees -S sim.seed=11 -S model.regression.force_baseline=none
     dvc exp run --temp -n seed10-force -S sim.seed=10
+    # after the location baseline's row weights (model.regression.baseline_weight)
+    dvc exp run --temp -n seed10-weighted -S sim.seed=10
+    dvc exp run --temp -n seed11-weighted -S sim.seed=11
 
 Usage (after those runs, in the same clone):
     python analysis/location_experiments.py seed10-blind seed10-trees baseline-trees seed10-force seed11-blind seed11-trees \\
+        seed10-weighted seed11-weighted \\
         [--out reports/analysis/location_experiments.json]
 """
 
@@ -88,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
         out[name] = {
             "ref": ref, "winner": promotion.get("winner"), "sim_seed": params["sim"]["seed"],
             "location_baseline": regression.get("location_baseline", "none"), "select_rule": regression.get("select_rule", "min"),
-            "force_baseline": regression.get("force_baseline", "none"),
+            "force_baseline": regression.get("force_baseline", "none"), "baseline_weight": regression.get("baseline_weight", "none"),
             "location_vs_truth": libraries, "force_vs_truth": forces,
         }
         w = promotion.get("winner")
