@@ -122,25 +122,17 @@ class ProfileBaseline:
         from sklearn.preprocessing import PolynomialFeatures, StandardScaler
 
         profile, magnitude = self._design(X)
-        y = np.asarray(y, dtype=np.float64)
         w = np.sqrt(magnitude[:, 0]) if self.weight == "sqrt_magnitude" else None
-        if self.power == 0.0:
-            self._pipe = make_pipeline(StandardScaler(), PolynomialFeatures(self.degree), Ridge(alpha=self.alpha))
-            self._pipe.fit(profile, y, ridge__sample_weight=w)
-            return self
-        # the terms, each times the magnitude's power: the ridge weighs them, with no intercept
-        self._pipe = make_pipeline(StandardScaler(), PolynomialFeatures(self.degree), Ridge(alpha=self.alpha, fit_intercept=False))
+        # each term times the magnitude's power (0: times 1, with an intercept; a force's: none, it grows from 0)
+        self._pipe = make_pipeline(StandardScaler(), PolynomialFeatures(self.degree), Ridge(alpha=self.alpha, fit_intercept=self.power == 0.0))
         scaler, poly, ridge = (step for _, step in self._pipe.steps)
-        terms = poly.fit_transform(scaler.fit_transform(profile))
-        ridge.fit(terms * magnitude**self.power, y, sample_weight=w)
+        ridge.fit(poly.fit_transform(scaler.fit_transform(profile)) * magnitude**self.power, np.asarray(y, dtype=np.float64), sample_weight=w)
         return self
 
     def predict(self, X: np.ndarray) -> np.ndarray:
         if self._pipe is None:
             raise ModelError("profile baseline: not fitted")
         profile, magnitude = self._design(X)
-        if self.power == 0.0:
-            return np.asarray(self._pipe.predict(profile), dtype=np.float64)
         scaler, poly, ridge = (step for _, step in self._pipe.steps)
         return np.asarray(ridge.predict(poly.transform(scaler.transform(profile)) * magnitude**self.power), dtype=np.float64)
 

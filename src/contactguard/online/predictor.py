@@ -501,12 +501,8 @@ def _profile_baseline(x, columns, mean, scale, factors, coef, power, z):  # noqa
     for k in range(3):
         z[k] = (z[k] / sn - mean[k]) / scale[k]
     z[3] = 1.0
+    w = sn**power if power != 0.0 else 1.0  # times 1 is exact: the location's graph has no Pow
     v = 0.0
-    if power == 0.0:
-        for t in range(coef.shape[0]):
-            v += coef[t] * (z[factors[t, 0]] * z[factors[t, 1]] * z[factors[t, 2]])
-        return v
-    w = sn**power
     for t in range(coef.shape[0]):
         v += coef[t] * (z[factors[t, 0]] * z[factors[t, 1]] * z[factors[t, 2]] * w)
     return v
