@@ -265,6 +265,7 @@ model:
     group_folds: 3
     select_by: mean_abs
     select_rule: one_se
+    transfer_check: kinds
     force_transform: sqrt
     location_baseline: residual_profile
     baseline_degree: 3

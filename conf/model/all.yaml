@@ -38,6 +38,12 @@ regression:
   # trees x depth) within one standard error of the paired per-fold differences
   # from the smallest error; min: the smallest (docs/training.md)
   select_rule: one_se
+  # kinds: trees stay a candidate only if, fitted on all but one kind of offline
+  # contact (obstacle placements, stylus) and scored on it, they are no worse than
+  # the baseline alone for every kind: the grouped folds never hold a kind out,
+  # and trees they kept did not carry to new materials (docs/training.md); none:
+  # no such check
+  transfer_check: kinds
   # sqrt: the force regressor fits the force's square root (its errors grow with
   # it) and gives back the square of its clipped sum; chosen out of fold on the
   # offline contacts, every library and depth (docs/training.md); none: the force
@@ -62,3 +68,8 @@ regression:
   # trees alone
   force_baseline: residual_magnitude
   force_baseline_degree: 2
+  # labels: the location is clipped to the span of the vision labels it was fitted
+  # on (natively, in model.onnx and in the runner): the baseline's cubic run outside
+  # the profiles it was fitted on placed contacts from -121 to 62 mm out of fold;
+  # chosen out of fold on the offline contacts (docs/training.md); none: unclipped
+  location_clip: labels

@@ -65,3 +65,21 @@ def test_the_card_says_how_the_location_error_grows_as_the_force_falls() -> None
     assert "On the true contacts above 0.2 N (those the force figures count) the location reads 0.90 [0.80, 1.00] mm median, p90 2.40" in text
     assert "0-0.2 N 3.10 / 8.00 mm (13 %); 0.2+ N 0.90 / 2.40 mm (87 %)" in text
     assert "On the true contacts above" not in "\n".join(model_card_location_section(_result("sqrt"), []))
+
+
+def test_the_card_says_the_location_is_clipped_and_checked_across_kinds() -> None:
+    """Where train clipped the location to its labels' span and the transfer
+    check ran, the card says both; the trees' line gets the span too."""
+    baseline = {"kind": "residual_profile_polynomial", "degree": 3, "alpha": 1.0, "columns": [35, 36, 37, 38, 39, 40]}
+    result = _result("sqrt", baseline, trees=False)
+    loc = result.metadata["targets"]["location"]
+    loc["clip"] = [10.94, 35.0]
+    loc["cv"]["transfer_check"] = {"rule": "kinds", "ran": True, "kinds": {"placement": 2388, "probe": 1612}, "dropped": ["n150_d3"]}
+    text = "\n".join(model_card_location_section(result, []))
+    assert (
+        "location a degree-3 polynomial of the cable residuals' profile alone, clipped to the 10.9-35.0 mm its labels span "
+        "(no trees improved on it out of fold by more than one standard error, and on every kind of offline contact when fitted on the others)"
+    ) in text
+    trees = _result("sqrt", baseline)
+    trees.metadata["targets"]["location"]["clip"] = [10.94, 35.0]
+    assert "(the output is their sum plus it), clipped to the 10.9-35.0 mm its labels span" in "\n".join(model_card_location_section(trees, []))

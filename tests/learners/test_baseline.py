@@ -154,3 +154,20 @@ def test_a_baseline_of_the_wrong_shape_is_refused_in_one_line() -> None:
         Regressor("sklearn_gbm", Knobs(), trees=False)
     with pytest.raises(ModelError, match="baseline reads column 9 of 7 inputs"):
         Regressor("sklearn_gbm", Knobs(n_estimators=5, max_depth=2, learning_rate=0.3), baseline=ProfileBaseline(range(4, 10))).fit(X, y)
+
+
+def test_a_profile_unlike_any_it_was_fitted_on_is_placed_on_the_body_it_was_taught() -> None:
+    """Fitted on contacts at 12-35 mm, the cubic, asked about profiles of
+    another shape (the proximal node bent against the others), places them far
+    off the body; clipped to the labels' span (the location's default) every
+    estimate lies within 12-35 mm and the contacts it was fitted on move by at most the clip."""
+    X, y = contacts(np.array([12.0, 24.0, 35.0]), seed=8)
+    odd = X.copy()
+    odd[:, 1:3] *= -3.0
+    knobs = Knobs(n_estimators=30, max_depth=3, learning_rate=0.3)
+    free = Regressor("sklearn_gbm", knobs, baseline=ProfileBaseline(range(1, 7)), trees=False).fit(X, y)
+    held = Regressor("sklearn_gbm", knobs, baseline=ProfileBaseline(range(1, 7)), trees=False, clip=True).fit(X, y)
+    lo, hi = held.span
+    assert (free.predict(odd) < lo - 5).any() or (free.predict(odd) > hi + 5).any()
+    assert lo <= held.predict(odd).min() and held.predict(odd).max() <= hi
+    np.testing.assert_array_equal(held.predict(X), np.clip(free.predict(X), lo, hi))

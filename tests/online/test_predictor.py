@@ -274,3 +274,51 @@ def test_regressor_walk_reproduces_onnx_runtime_for_every_library(library: str, 
         x[:] = row
         got[i] = walk.predict()
     assert np.abs(got - want).max() <= 1e-6 * np.abs(want).max()
+
+
+@pytest.mark.parametrize("library", ["sklearn_gbm", "sklearn_hist", "xgboost", "lightgbm"])
+def test_a_location_clipped_to_its_labels_span_is_walked_as_the_graph_clips_it(library: str) -> None:
+    """The location clipped to the span of the labels it was fitted on (its
+    trees on a profile baseline, or the baseline alone): contacts whose
+    profile is unlike any it was fitted on are held at the span's end, and the
+    runner's walk gives ONNX Runtime's value exactly; a Clip whose ends are
+    not constants falls back to ONNX Runtime."""
+    from learners.test_baseline import contacts
+    from onnx import helper
+
+    from contactguard.learners import build
+    from contactguard.learners.base import Knobs
+    from contactguard.learners.baseline import ProfileBaseline
+    from contactguard.learners.regressor import Regressor, merge_outputs, onnx_values
+    from contactguard.online.predictor import select_regressor
+
+    X, y = contacts(np.array([12.0, 24.0, 35.0]), seed=8)
+    unseen, _ = contacts(np.array([18.0, 30.0]), seed=9)
+    odd = unseen[:150].copy()
+    odd[:, 1:3] *= -3.0  # the proximal node bent against the others
+    rows = np.vstack([unseen[150:300], odd])
+    knobs = Knobs(n_estimators=40, max_depth=4, learning_rate=0.3)
+    clf = build(library, knobs).fit(X, (X[:, 0] > 0).astype(int))
+    for trees in (True, False):
+        reg = Regressor(library, knobs, baseline=ProfileBaseline(range(1, 7)), trees=trees, clip=True).fit(X, y)
+        lo, hi = reg.span  # type: ignore[misc]
+        assert (lo, hi) == (float(np.float32(y.min())), float(np.float32(y.max())))
+        model = merge_outputs(clf.to_onnx(), {"location": reg.to_onnx("location")})
+        want = onnx_values(model, rows, "location")
+        assert np.abs(want - reg.predict(rows)).max() <= 1e-3
+        assert lo <= want.min() and want.max() <= hi and (want == lo).sum() > 50
+        x = np.zeros(7, np.float32)
+        walk, note = select_regressor(model.SerializeToString(), "location", x)
+        assert note.startswith("location: numba-") and note.count(", clipped") == 1, note
+        got = np.empty(len(rows))
+        for i, row in enumerate(rows):
+            x[:] = row
+            got[i] = walk.predict()
+        assert np.array_equal(got, want)
+    # the high end computed from the input, not a constant: not what learners.regressor writes
+    g = model.graph
+    clip = next(n for n in g.node if n.op_type == "Clip")
+    g.node.insert(0, helper.make_node("ReduceMax", ["input"], ["computed_hi"], keepdims=0))
+    clip.input[2] = "computed_hi"
+    walk, note = select_regressor(model.SerializeToString(), "location", np.zeros(7, np.float32))
+    assert walk.name == "onnxruntime" and "Clip" in note, note

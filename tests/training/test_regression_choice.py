@@ -88,8 +88,11 @@ def test_the_baseline_alone_ships_as_its_export_and_says_so(monkeypatch: pytest.
     assert info["baseline"]["kind"] == "residual_profile_polynomial" and info["baseline"]["reads"] == RESIDUALS[1:]
     assert info["baseline"]["weight"] == "sqrt_magnitude"  # the location's default
     rows = regression.sample_rows(len(data.y), 1000, 1)
-    alone = ProfileBaseline(range(1, 7), weight="sqrt_magnitude").fit(data.X[rows], data.targets["label_s_mm"][rows]).predict(data.X)
-    assert np.abs(onnx_values(fitted.onnx, data.X, "location") - alone).max() <= 1e-3
+    labels = data.targets["label_s_mm"][rows]
+    alone = ProfileBaseline(range(1, 7), weight="sqrt_magnitude").fit(data.X[rows], labels).predict(data.X)
+    # clipped to the span of the labels it was fitted on (location_clip: labels)
+    assert info["clip"] == [float(np.float32(labels.min())), float(np.float32(labels.max()))]
+    assert np.abs(onnx_values(fitted.onnx, data.X, "location") - np.clip(alone, *info["clip"])).max() <= 1e-3
 
 
 def test_without_cable_residuals_the_location_is_the_trees_alone_and_says_why() -> None:
@@ -139,3 +142,61 @@ def test_the_force_is_the_square_of_its_magnitude_baseline_when_the_rule_keeps_i
     np.testing.assert_allclose(onnx_values(fitted.onnx, data.X, "force"), np.maximum(alone, 0) ** 2, rtol=1e-4, atol=1e-4)
     off = regression.fit_target("sklearn_gbm", "force", data, RegressionConfig(**SMALL, force_baseline="none"), seed=0, n_threads=1)
     assert off is not None and off.info["baseline"] == {"kind": "none"} and off.info["params"]["n_estimators"] == 20
+
+
+def test_trees_that_do_not_carry_to_another_kind_of_contact_are_not_kept() -> None:
+    """Trees that beat the baseline alone in every grouped fold but err more
+    on the stylus when fitted on the obstacle placements (or the other way
+    round) are dropped before the rule; with transfer_check none they are kept."""
+    from contactguard.training.regression import transfers
+
+    alone = _row("the baseline alone", 0, [2.5, 2.0, 2.2]) | {"across_kinds": {"placement": 11.4, "probe": 17.9}}
+    worse = _row("150 trees, depth 3", 450, [1.5, 1.0, 1.4]) | {"across_kinds": {"placement": 11.8, "probe": 17.7}}
+    better = _row("depth 5", 750, [1.6, 1.1, 1.5]) | {"across_kinds": {"placement": 11.0, "probe": 17.9}}
+    assert not transfers(worse, alone) and transfers(better, alone)
+    assert not transfers(worse | {"across_kinds": {"placement": float("nan"), "probe": 1.0}}, alone)
+    for row in (worse, better):
+        row["transfers"] = transfers(row, alone)
+    assert choose([alone, worse, better], RegressionConfig())["label"] == "depth 5"
+    assert choose([alone, worse], RegressionConfig())["label"] == "the baseline alone"
+    assert choose([alone, worse], RegressionConfig(select_rule="min"))["label"] == "the baseline alone"
+    # rows without the check (transfer_check none, or a search an analysis builds) are all candidates
+    plain = [{k: v for k, v in r.items() if k not in ("across_kinds", "transfers")} for r in (alone, worse)]
+    assert choose(plain, RegressionConfig())["label"] == "150 trees, depth 3"
+
+
+def _two_kinds(seed: int = 0) -> OfflineData:
+    """:func:`_offline`'s placements, and stylus sessions touching the same places."""
+    a, b = _offline(RESIDUALS, seed=seed), _offline(RESIDUALS, seed=seed + 1)
+    return OfflineData(
+        X=np.vstack([a.X, b.X]), y=np.ones(len(a.y) + len(b.y), np.int32),
+        groups=np.array([*a.groups, *(f"probe{g[1:]}" for g in b.groups)], dtype=object),
+        spec=a.spec, data_hash="", path=a.path,
+        targets={k: np.concatenate([a.targets[k], b.targets[k]]) for k in a.targets},  # type: ignore[index]
+    )
+
+
+def test_the_transfer_check_is_in_metadata_and_the_choice_obeys_it() -> None:
+    """Every row of the search is scored across the two kinds; the chosen row
+    carries (no more error than the baseline alone on either kind), the
+    dropped ones are listed and do not; with one kind the check says why it did not run."""
+    from contactguard.training import regression
+
+    cfg = RegressionConfig(**{**SMALL, "max_depth": [2, 4]})
+    fitted = regression.fit_target("sklearn_gbm", "location", _two_kinds(), cfg, seed=0, n_threads=1)
+    assert fitted is not None
+    cv = fitted.info["cv"]
+    check, grid = cv["transfer_check"], cv["grid"]
+    assert check["rule"] == "kinds" and check["ran"] and set(check["kinds"]) == {"placement", "probe"}
+    alone = grid[0]
+    assert all(set(r["across_kinds"]) == {"placement", "probe"} for r in grid)
+    for r in grid[1:]:
+        carries = all(r["across_kinds"][k] <= alone["across_kinds"][k] for k in alone["across_kinds"])
+        assert r["transfers"] == carries and (r["label"] in check["dropped"]) == (not carries)
+    chosen = next(r for r in grid if r["label"] == cv["chosen_label"])
+    assert chosen["transfers"]
+    one = regression.fit_target("sklearn_gbm", "location", _offline(RESIDUALS), cfg, seed=0, n_threads=1)
+    assert one is not None and one.info["cv"]["transfer_check"]["ran"] is False and "kinds" in one.info["cv"]["transfer_check"]["why"]
+    assert "across_kinds" not in one.info["cv"]["grid"][1]
+    off = regression.fit_target("sklearn_gbm", "location", _two_kinds(), RegressionConfig(**SMALL, transfer_check="none"), seed=0, n_threads=1)
+    assert off is not None and off.info["cv"]["transfer_check"] == {"rule": "none"}

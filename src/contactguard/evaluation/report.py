@@ -476,16 +476,20 @@ def _regressor_words(name: str, t: dict[str, Any]) -> str:
     if baseline.get("power"):
         magnitude = "the square root of the cable residuals' magnitude" if baseline["power"] == 0.5 else "the cable residuals' magnitude"
         profile = f"{magnitude} times a degree-{baseline.get('degree')} polynomial of their profile"
+    clip = t.get("clip")
+    span = f", clipped to the {clip[0]:.1f}-{clip[1]:.1f} {t.get('unit', '')} its labels span" if clip else ""
     if t.get("params") is None and baseline.get("kind") == "residual_profile_polynomial":
         what = f"{name} the square of {profile} (clipped at 0)" if t.get("transform") == "sqrt" else f"{name} {profile}"
-        return f"{what} alone (no trees improved on it out of fold by more than one standard error)"
+        checked = ((t.get("cv") or {}).get("transfer_check") or {}).get("ran")
+        why = "by more than one standard error" + (", and on every kind of offline contact when fitted on the others" if checked else "")
+        return f"{what} alone{span} (no trees improved on it out of fold {why})"
     params = t.get("params") or {}
     words = f"{name} `{params.get('n_estimators')}` trees of depth `{params.get('max_depth')}`"
     if t.get("transform") == "sqrt":
         words += " fitted to its square root (the output is the square of their clipped sum)"
     if baseline.get("kind") == "residual_profile_polynomial":
         words += f" correcting {profile} (the output is their sum plus it)"
-    return words
+    return words + span
 
 
 def model_card_location_section(result: LibraryResult, results: list[LibraryResult]) -> list[str]:

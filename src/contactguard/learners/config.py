@@ -36,6 +36,13 @@ class RegressionConfig(Section):
     # standard error of their paired fold differences (the one-standard-error
     # rule; docs/training.md); min: the smallest
     select_rule: Literal["min", "one_se"] = "one_se"
+    # kinds: before the rule, a configuration with trees stays a candidate only
+    # if, fitted on all but one kind of offline contact (obstacle placements,
+    # stylus: evaluation.evaluate.session_kind) and scored on that kind, its
+    # select_by error is no larger than the baseline alone's, for every kind
+    # (the grouped folds hold one kind's places out, never a kind; trees they
+    # keep did not carry to new materials, docs/training.md); none: no such check
+    transfer_check: Literal["none", "kinds"] = "kinds"
     # sqrt: the force regressor fits the square root of the force and gives back
     # the square of its clipped sum (errors that grow with the force; chosen out
     # of fold, docs/training.md); none: the force itself
@@ -57,6 +64,11 @@ class RegressionConfig(Section):
     # fold, docs/training.md); none: the trees fit the force itself
     force_baseline: Literal["none", "residual_magnitude"] = "residual_magnitude"
     force_baseline_degree: int = Field(default=2, ge=1, le=3)
+    # labels: the location is clipped to the span of the vision labels it was
+    # fitted on (natively, in model.onnx and in the runner): a cubic of the
+    # profile outside the profiles it was fitted on gives places far off the
+    # body (learners.regressor; chosen out of fold, docs/training.md); none: unclipped
+    location_clip: Literal["none", "labels"] = "labels"
 
 
 class ModelConfig(Section):

@@ -28,6 +28,13 @@ as any other).
 :func:`merge_outputs` adds such graphs to the collision classifier's: one
 ``model.onnx``, one sha256, one registered version, so a localiser can never be
 paired with a classifier of another run.
+
+``clip=True`` (the location's): the output is clipped to the span of the
+labels it was fitted on, natively and in the graph (a last ``Clip`` with the
+span's float32 ends, which the runner reproduces). A cubic of the profile run
+far outside the profiles it was fitted on gives places metres off the body
+(out of fold on the offline contacts: from -121 to 62 mm); trees never leave
+that span either.
 """
 
 from __future__ import annotations
@@ -43,6 +50,7 @@ from contactguard.learners.baseline import ProfileBaseline
 INPUT = "input"
 TRANSFORMS = ("none", "sqrt")
 SQUARE_OPSET = 14  # Relu-14, Mul-14
+CLIP_OPSET = 13  # Clip-13: its ends as inputs
 # |native - ONNX| allowed, in the target's unit (mm, N): float32 sums of a few
 # hundred leaves of values up to ~35 round at ~1e-5
 PARITY_ATOL = 1e-3
@@ -53,7 +61,7 @@ class Regressor:
 
     def __init__(
         self, library: str, knobs: Knobs, seed: int = 0, n_threads: int = 1, transform: str = "none",
-        baseline: ProfileBaseline | None = None, trees: bool = True,
+        baseline: ProfileBaseline | None = None, trees: bool = True, clip: bool = False,
     ) -> None:
         from contactguard.learners import build
 
@@ -65,6 +73,9 @@ class Regressor:
         if not trees and baseline is None:
             raise ModelError(f"{library} regressor: without trees it needs a baseline")
         self.trees = bool(trees)
+        self.clip = bool(clip)
+        # the labels' span (min, max) the output is clipped to, once fitted with clip
+        self.span: tuple[float, float] | None = None
         self.library = library
         self.knobs = knobs
         self.seed = int(seed)
@@ -91,6 +102,7 @@ class Regressor:
             raise ModelError(f"{self.library} regressor: {len(Xf)} feature rows but {len(yf)} targets")
         if len(yf) < 2 or not np.isfinite(yf).all():
             raise ModelError(f"{self.library} regressor: needs at least 2 rows of finite targets (got {len(yf)})")
+        y_min, y_max = float(yf.min()), float(yf.max())
         if self.transform == "sqrt":
             if (yf < 0).any():
                 raise ModelError(
@@ -98,6 +110,8 @@ class Regressor:
                     f"{yf.min():g}; fix the label or set model.regression.force_transform: none"
                 )
             yf = np.sqrt(yf)
+        # float32 ends: what the graph's Clip holds, so native and export clip alike
+        self.span = (float(np.float32(y_min)), float(np.float32(y_max))) if self.clip else None
         if self.baseline is not None:
             if max(self.baseline.columns) >= Xf.shape[1]:
                 raise ModelError(f"{self.library} regressor: its baseline reads column {max(self.baseline.columns)} of {Xf.shape[1]} inputs")
@@ -151,7 +165,8 @@ class Regressor:
         out = np.asarray(out, dtype=np.float64).ravel()
         if self.baseline is not None:
             out = out + self.baseline.predict(Xf)
-        return np.maximum(out, 0.0) ** 2 if self.transform == "sqrt" else out
+        out = np.maximum(out, 0.0) ** 2 if self.transform == "sqrt" else out
+        return out if self.span is None else np.clip(out, *self.span)
 
     def to_onnx(self, output: str) -> Any:
         """An ``onnx.ModelProto``: "input" float32 [N, F] -> ``output`` float32 [N, 1]."""
@@ -191,7 +206,8 @@ class Regressor:
             _rename_value(model, output, f"{output}_trees")
             self.baseline.add_to(model, f"{output}_trees", output)
             model.graph.output[0].name = output
-        return _square(model, output) if self.transform == "sqrt" else model
+        model = _square(model, output) if self.transform == "sqrt" else model
+        return model if self.span is None else _clip(model, output, self.span)
 
 
 def _no_trees(n_features: int) -> Any:
@@ -250,6 +266,27 @@ def _square(model: Any, output: str) -> Any:
         # domain at a version whose Relu and Mul are today's (merge_outputs keeps
         # a classifier's higher one)
         model.opset_import.append(helper.make_opsetid("", SQUARE_OPSET))
+    return model
+
+
+def _clip(model: Any, output: str, span: tuple[float, float]) -> Any:
+    """``output`` := Clip(it, the span's float32 ends): the graph's last node."""
+    from onnx import helper, numpy_helper
+
+    from contactguard.learners.onnx_export import _rename_value
+
+    g = model.graph
+    raw = f"{output}_unclipped"
+    _rename_value(model, output, raw)
+    for end, value in zip(("lo", "hi"), span, strict=True):
+        g.initializer.append(numpy_helper.from_array(np.asarray(value, np.float32), f"{output}_span_{end}"))
+    g.node.append(helper.make_node("Clip", [raw, f"{output}_span_lo", f"{output}_span_hi"], [output], name=f"{output}_to_span"))
+    g.output[0].name = output
+    defaults = [o for o in model.opset_import if o.domain in ("", "ai.onnx")]
+    if not defaults:  # a graph of ai.onnx.ml nodes only: Clip with its ends as inputs (11), as today's (13)
+        model.opset_import.append(helper.make_opsetid("", CLIP_OPSET))
+    for o in defaults:
+        o.version = max(o.version, CLIP_OPSET)
     return model
 
 

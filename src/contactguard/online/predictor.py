@@ -130,6 +130,9 @@ class Forest:
     # a regressor whose trees correct a profile baseline (``learners.baseline``):
     # score + float32(the baseline in float64), before any square
     baseline: Baseline | None = None
+    # a regressor whose output is clipped to a span (the location's: the labels'
+    # span, ``learners.regressor``): float32 (lo, hi), after everything else
+    clip: tuple[float, float] | None = None
 
 
 @dataclass
@@ -185,16 +188,18 @@ def parse_forest(onnx_bytes: bytes) -> Forest:
 def parse_regressor(onnx_bytes: bytes, output: str) -> Forest:
     """The ``TreeEnsembleRegressor`` whose single target is the graph output
     ``output`` (through Identity nodes), or whose clipped square it is
-    (``Mul(Relu(t), Relu(t))``: a square-root target, ``Forest.square``), as
-    ``learners.regressor`` exports and merges it; raises :class:`Unavailable`
-    for anything else."""
+    (``Mul(Relu(t), Relu(t))``: a square-root target, ``Forest.square``), either
+    plus a profile baseline and either clipped to a constant span (``Clip``:
+    ``Forest.clip``), as ``learners.regressor`` exports and merges it; raises
+    :class:`Unavailable` for anything else."""
     import onnx
     from onnx import helper
 
     model = onnx.load_from_string(onnx_bytes)
     g = model.graph
-    squared = _square_of(g, output)
-    summed = output if squared is None else squared
+    unclipped, span = _clip_of(g, output)
+    squared = _square_of(g, unclipped)
+    summed = unclipped if squared is None else squared
     trees, baseline = _baseline_of(g, summed)
     source = _source_of(g, trees, "TreeEnsembleRegressor")
     node = next((n for n in g.node if n.op_type == "TreeEnsembleRegressor" and source in n.output), None)
@@ -216,7 +221,25 @@ def parse_regressor(onnx_bytes: bytes, output: str) -> Forest:
         raise Unavailable(f"{len(base_values)} base values")
     a["class_treeids"], a["class_nodeids"], a["class_weights"] = a["target_treeids"], a["target_nodeids"], a["target_weights"]
     forest = _forest(a, g)
-    return dataclasses.replace(forest, base=float(base_values[0]), logistic=False, square=squared is not None, baseline=baseline)
+    return dataclasses.replace(
+        forest, base=float(base_values[0]), logistic=False, square=squared is not None, baseline=baseline, clip=span
+    )
+
+
+def _clip_of(g, name: str) -> tuple[str, tuple[float, float] | None]:  # noqa: ANN001 (onnx GraphProto)
+    """``(t, (lo, hi))`` where ``name`` = Clip(t, lo, hi) of two float32 scalar
+    constants; ``(name, None)`` for any other graph; raises :class:`Unavailable`
+    for a Clip of another form."""
+    from onnx import numpy_helper
+
+    clip = next((n for n in g.node if name in n.output), None)
+    if clip is None or clip.op_type != "Clip":
+        return name, None
+    init = {t.name: numpy_helper.to_array(t) for t in g.initializer}
+    ends = [init.get(i) for i in clip.input[1:]]
+    if len(ends) != 2 or any(e is None or e.shape != () or e.dtype != np.float32 for e in ends) or not float(ends[0]) <= float(ends[1]):
+        raise Unavailable("the output's Clip does not hold two float32 constant ends, low then high")
+    return str(clip.input[0]), (float(ends[0]), float(ends[1]))
 
 
 def _baseline_of(g, name: str) -> tuple[str, Baseline | None]:  # noqa: ANN001 (onnx GraphProto)
@@ -556,9 +579,24 @@ class SquaredOutput:
         return float(np.float32(v * v)) if v > 0.0 else 0.0  # rounded once, as float32's Mul rounds
 
 
+class ClippedOutput:
+    """A regressor walk whose output is clipped to a span, as the graph's last
+    ``Clip`` computes it (float32 ends, a float32 value: exact)."""
+
+    def __init__(self, walk: RegressorCompleteWalk | RegressorWalk | BaselineOutput | SquaredOutput, span: tuple[float, float]) -> None:
+        self.walk = walk
+        self.name = f"{walk.name}, clipped"
+        self.x = walk.x
+        self.lo, self.hi = span
+
+    def predict(self) -> float:
+        v = self.walk.predict()
+        return self.lo if v < self.lo else self.hi if v > self.hi else v
+
+
 def select_regressor(
     onnx_bytes: bytes, output: str, x: np.ndarray
-) -> tuple[RegressorCompleteWalk | RegressorWalk | BaselineOutput | SquaredOutput | OrtOutput, str]:
+) -> tuple[RegressorCompleteWalk | RegressorWalk | BaselineOutput | SquaredOutput | ClippedOutput | OrtOutput, str]:
     """The first numba walk of ``output`` (complete trees, then node by node)
     that reproduces ONNX Runtime on probe inputs (within 1e-6 of the value's
     magnitude, float32 rounding), else ONNX Runtime; and a note saying which."""
@@ -580,6 +618,8 @@ def select_regressor(
             walk = BaselineOutput(walk, forest.baseline)
         if forest.square:
             walk = SquaredOutput(walk)
+        if forest.clip is not None:
+            walk = ClippedOutput(walk, forest.clip)
         worst = 0.0
         for row in rows:
             x[:] = row

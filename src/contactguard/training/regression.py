@@ -12,9 +12,15 @@ placements on a seeded subset of at most ``max_rows`` contact rows (the force
 regressor fits the force's square root, ``model.regression.force_transform``,
 its errors measured on the force itself; the location regressor's trees
 correct a smooth baseline of the cable residuals' profile,
-``model.regression.location_baseline``, the force regressor's that profile's
+``model.regression.location_baseline``, and its output is clipped to the
+span of the labels it was fitted on, ``model.regression.location_clip``; the force regressor's that profile's
 baseline times a power of the residuals' magnitude,
-``model.regression.force_baseline``, ``learners.baseline``); then one
+``model.regression.force_baseline``, ``learners.baseline``). Before the rule,
+``model.regression.transfer_check`` drops every configuration with trees that,
+fitted on all but one kind of offline contact (obstacle placements, the
+stylus) and scored on that kind, errs more than the baseline alone for some
+kind: grouped folds hold places out, never a kind, and trees they kept were
+worse on new materials than their baseline alone (docs/training.md). Then one
 fit on at most ``fit_max_rows`` of them, exported to ONNX and checked against the native
 model (``learners.regressor.check_parity``). The exports join the
 classifier's ``model.onnx`` (``merge_outputs``) in ``fit.fit_model``.
@@ -30,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from contactguard.errors import ModelError
+from contactguard.evaluation.evaluate import session_kind
 from contactguard.learners.regressor import PARITY_ATOL, Regressor, check_parity, onnx_values
 from contactguard.learners.base import Knobs
 from contactguard.learners.baseline import ProfileBaseline, residual_columns
@@ -110,26 +117,61 @@ def fold_of(groups: np.ndarray, cfg: RegressionConfig) -> np.ndarray:
 
 def out_of_fold(
     library: str, knobs: Knobs, X: np.ndarray, y: np.ndarray, groups: np.ndarray, cfg: RegressionConfig, seed: int, n_threads: int,
-    transform: str = "none", baseline: ProfileBaseline | None = None, trees: bool = True,
+    transform: str = "none", baseline: ProfileBaseline | None = None, trees: bool = True, clip: bool = False,
 ) -> np.ndarray:
     """Each row's prediction from a regressor that did not see its placement."""
     pred = np.full(len(y), np.nan)
     for tr, te in _splits(groups, cfg):
-        reg = Regressor(library, knobs, seed=seed, n_threads=n_threads, transform=transform, baseline=baseline, trees=trees)
+        reg = Regressor(library, knobs, seed=seed, n_threads=n_threads, transform=transform, baseline=baseline, trees=trees, clip=clip)
         pred[te] = reg.fit(X[tr], y[tr]).predict(X[te])
     return pred
 
 
+def kind_splits(groups: np.ndarray) -> dict[str, np.ndarray]:
+    """Each kind of offline contact (:func:`session_kind` of the placement) ->
+    the rows of that kind; empty where there are fewer than two kinds, or where
+    every placement is its own kind (the grouped folds already hold each out)."""
+    kinds = np.asarray([session_kind(g) for g in groups])
+    names = np.unique(kinds)
+    if len(names) < 2 or len(names) == len(np.unique(groups)):
+        return {}
+    return {str(k): np.flatnonzero(kinds == k) for k in names}
+
+
+def across_kinds(
+    library: str, knobs: Knobs, X: np.ndarray, y: np.ndarray, kinds: dict[str, np.ndarray], cfg: RegressionConfig, seed: int,
+    n_threads: int, transform: str = "none", baseline: ProfileBaseline | None = None, trees: bool = True, clip: bool = False,
+) -> dict[str, float | None]:
+    """Per kind: the ``select_by`` error on its rows of a regressor fitted on
+    every other kind's."""
+    out: dict[str, float | None] = {}
+    for kind, te in kinds.items():
+        tr = np.setdiff1d(np.arange(len(y)), te)
+        reg = Regressor(library, knobs, seed=seed, n_threads=n_threads, transform=transform, baseline=baseline, trees=trees, clip=clip)
+        out[kind] = error_stats(reg.fit(X[tr], y[tr]).predict(X[te]) - y[te])[cfg.select_by]
+    return out
+
+
+def transfers(row: dict[str, Any], alone: dict[str, Any]) -> bool:
+    """Whether search row ``row`` errs no more than the baseline alone's row
+    ``alone`` on every kind it was scored on by :func:`across_kinds`."""
+    mine, ref = row.get("across_kinds") or {}, alone.get("across_kinds") or {}
+    return all(
+        mine.get(k) is not None and np.isfinite(mine[k]) and (v is None or mine[k] <= v) for k, v in ref.items()
+    )
+
+
 def choose(search: list[dict[str, Any]], cfg: RegressionConfig) -> dict[str, Any]:
-    """The search row ``cfg.select_rule`` picks: the smallest ``select_by``
-    error (``min``), or the simplest row (by ``complexity``, the search's order
-    among equals) whose per-fold errors exceed the smallest one's by at most
-    one standard error of the paired fold differences (``one_se``)."""
+    """The search row ``cfg.select_rule`` picks among those that carry across
+    kinds (``transfers`` not False; :func:`transfers`): the smallest
+    ``select_by`` error (``min``), or the simplest row (by ``complexity``, the
+    search's order among equals) whose per-fold errors exceed the smallest
+    one's by at most one standard error of the paired fold differences (``one_se``)."""
     def finite(r: dict[str, Any]) -> bool:
         v = r["out_of_fold"][cfg.select_by]
         return v is not None and bool(np.isfinite(v)) and bool(np.isfinite(np.asarray(r["folds"], np.float64)).all())
 
-    rows = [r for r in search if finite(r)]
+    rows = [r for r in search if finite(r) and r.get("transfers", True) is not False]
     if not rows:
         raise ModelError(f"no regressor configuration has a finite out-of-fold {cfg.select_by}: {[r['label'] for r in search]}; check the labels and inputs")
     best = min(rows, key=lambda r: r["out_of_fold"][cfg.select_by])
@@ -156,8 +198,11 @@ def fit_target(library: str, name: str, data: OfflineData, cfg: RegressionConfig
     X, y, groups = data.X_targets[rows], data.targets[column][rows], data.groups[rows]  # type: ignore[index]
     sub = sample_rows(len(y), cfg.max_rows, seed)
     transform = transform_of(name, cfg)
+    clip = name == "location" and cfg.location_clip == "labels"
     baseline, baseline_info = baseline_of(name, data.feature_columns + data.regressor_columns, cfg)
     fold = fold_of(groups[sub], cfg)
+    # the transfer check needs the baseline alone to compare with, and two kinds of contact
+    kinds = kind_splits(groups[sub]) if cfg.transfer_check == "kinds" and baseline is not None else {}
     # the baseline alone (no trees) first where there is one, then the grid
     candidates: list[Knobs | None] = ([None] if baseline is not None else []) + grid(cfg)
     search = []
@@ -165,21 +210,25 @@ def fit_target(library: str, name: str, data: OfflineData, cfg: RegressionConfig
     for knobs in candidates:
         trees = knobs is not None
         run = knobs if knobs is not None else grid(cfg)[0]  # a baseline alone reads no knobs
-        err = out_of_fold(library, run, X[sub], y[sub], groups[sub], cfg, seed, n_threads, transform, baseline, trees) - y[sub]
-        search.append({
+        err = out_of_fold(library, run, X[sub], y[sub], groups[sub], cfg, seed, n_threads, transform, baseline, trees, clip) - y[sub]
+        row = {
             "params": knobs.to_dict() if knobs is not None else None,
             "label": knobs.label() if knobs is not None else "the baseline alone",
             "complexity": knobs.n_estimators * knobs.max_depth if knobs is not None else 0,
             "out_of_fold": error_stats(err),
             "folds": [error_stats(err[fold == k])[cfg.select_by] for k in range(int(fold.max()) + 1)],
-        })
+        }
+        if kinds:
+            row["across_kinds"] = across_kinds(library, run, X[sub], y[sub], kinds, cfg, seed, n_threads, transform, baseline, trees, clip)
+            row["transfers"] = True if not trees else transfers(row, search[0])
+        search.append(row)
     search_s = time.perf_counter() - t0
     best = choose(search, cfg)
     trees = best["params"] is not None
     knobs = Knobs.from_dict(best["params"]) if trees else grid(cfg)[0]
     fit_rows = sample_rows(len(y), cfg.fit_max_rows, seed + 1)
     t0 = time.perf_counter()
-    reg = Regressor(library, knobs, seed=seed, n_threads=n_threads, transform=transform, baseline=baseline, trees=trees)
+    reg = Regressor(library, knobs, seed=seed, n_threads=n_threads, transform=transform, baseline=baseline, trees=trees, clip=clip)
     reg.fit(X[fit_rows], y[fit_rows])
     fit_s = time.perf_counter() - t0
     model = reg.to_onnx(name)
@@ -193,6 +242,8 @@ def fit_target(library: str, name: str, data: OfflineData, cfg: RegressionConfig
         # residual_profile_polynomial (power 0: the location's; 0.5: the force's
         # square root's): the trees fit what it leaves (learners.baseline)
         "baseline": baseline_info,
+        # the span of the labels the output is clipped to ([min, max], float32 ends); null: unclipped
+        "clip": None if reg.span is None else list(reg.span),
         "trained_on": "offline samples the camera labels a contact, with a finite label",
         "n_train": int(len(fit_rows)),
         "n_contact_rows": int(len(y)),
@@ -209,10 +260,26 @@ def fit_target(library: str, name: str, data: OfflineData, cfg: RegressionConfig
             "select_rule": cfg.select_rule,
             "chosen_label": best["label"],
             "chosen": best["out_of_fold"],
+            # what the transfer check read (its rows: across_kinds, transfers), or why it did not run
+            "transfer_check": _transfer_info(cfg, baseline, kinds, search),
             "grid": search,
         },
     }
     return FittedTarget(name, model, info, {"fit_time_s": fit_s, "search_time_s": search_s})
+
+
+def _transfer_info(cfg: RegressionConfig, baseline: ProfileBaseline | None, kinds: dict[str, np.ndarray],
+                   search: list[dict[str, Any]]) -> dict[str, Any]:
+    if cfg.transfer_check == "none":
+        return {"rule": "none"}
+    if baseline is None:
+        return {"rule": cfg.transfer_check, "ran": False, "why": "no baseline alone to compare with"}
+    if not kinds:
+        return {"rule": cfg.transfer_check, "ran": False, "why": "fewer than two kinds of offline contact, or each placement its own kind"}
+    return {
+        "rule": cfg.transfer_check, "ran": True, "kinds": {k: int(len(v)) for k, v in kinds.items()},
+        "dropped": [r["label"] for r in search if r.get("transfers") is False],
+    }
 
 
 def fit_targets(library: str, data: OfflineData, cfg: RegressionConfig, seed: int, n_threads: int, workers: int = 1) -> list[FittedTarget]:
