@@ -232,6 +232,7 @@ align:
     actuation_tolerance_s: 0.005
     actuation_for: regressors
     actuation_lever_arm_mm: 2.5
+    cable_map: tension_cubic
   reference_window_s: 0.5
 cv:
   k: 4
@@ -273,6 +274,7 @@ model:
     baseline_weight: sqrt_magnitude
     force_baseline: residual_magnitude
     force_baseline_degree: 2
+    location_clip: labels
 tune:
   backend: local
   dask_address: ''

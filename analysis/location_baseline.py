@@ -13,7 +13,10 @@ record). Also the baseline alone for degrees 1-3, three ridge strengths and
 both row weights (``baseline_weight``; where the default's degree, alpha and
 weight come from), and per library what
 ``select_rule`` keeps of the baseline alone and the trees on it (``rule``:
-each candidate's per-fold mean |error| and the choice). Errors against the vision
+each candidate's per-fold mean |error| and the choice, by the rule alone: the
+train stage also applies ``transfer_check`` and clips the location to its
+labels' span, ``location_clip``, which this script does not; what train
+kept is in metadata.json, docs/training.md). Errors against the vision
 labels (what the search reads, mm) and against the simulator's truth. And
 what the profile can tell (``profile_by_arc_length``): per 2.5 mm of the
 vision label's arc length, the median profile and its spread (median

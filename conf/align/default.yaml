@@ -39,4 +39,8 @@ features:                 # per-sample features (dataset.features); see docs/lab
   actuation_tolerance_s: 0.005  # a sample with no motor state this close before it has none
   actuation_for: regressors     # all (the detector and the regressors; a sample without a motor state is dropped), or regressors (location and force only; the detector keeps every sample)
   actuation_lever_arm_mm: 2.5   # the cables' lever arm, for bend
+  # cable_residual's map from [1, T_1 - T_2, T_1 + T_2, u_1 - u_2]: linear, or tension_cubic
+  # (and (T_1 - T_2)^3: 8 ppm left in a held-out free sweep against 13-22, and the
+  # location lower out of fold in every fold, 1.45 -> 1.05 mm; docs/labels.md)
+  cable_map: tension_cubic
 reference_window_s: 0.5   # that start: the CM straight and free (the rig moves from ~0.8 s)

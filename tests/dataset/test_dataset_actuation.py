@@ -106,15 +106,24 @@ def test_by_default_the_detector_reads_fbg_only_and_the_regressors_the_cable_res
     assert meta["regressor_columns"] == cable_residual_names(meta["channel_names"]) and report["actuation"]["for"] == "regressors"
 
 
+def test_a_cable_model_of_another_map_is_refused_in_one_line() -> None:
+    with pytest.raises(ValueError, match="cable_model has 4 rows but cable_map 'tension_cubic' has 5 terms; refit it"):
+        FeatureSpec(actuation=True, actuation_signals=("cable_residual",), cable_map="tension_cubic", cable_model=((0.0,) * 6,) * 4)
+
+
 def test_an_empty_signal_list_is_refused_when_on() -> None:
     with pytest.raises(ValueError, match="actuation_signals is empty"):
         FeatureSpec(actuation=True, actuation_signals=())
 
 
-def test_cable_residuals_are_the_bending_the_free_sweeps_map_does_not_explain(data, params) -> None:  # type: ignore[no-untyped-def]
+@pytest.mark.parametrize("cable_map", ["linear", "tension_cubic"])
+def test_cable_residuals_are_the_bending_the_free_sweeps_map_does_not_explain(data, params, cable_map) -> None:  # type: ignore[no-untyped-def]
+    """Align's residuals are the bending less the least-squares map of the
+    free sweeps from [1, T_1 - T_2, T_1 + T_2, u_1 - u_2] (and (T_1 - T_2)^3
+    with tension_cubic), computed here by hand from the same rows."""
     s, labels, motors = data
     sessions = s.sessions.assign(placement_id="free0")  # the calibration's free sweeps
-    cfg = _cfg(params, actuation_signals=["cable_residual"])
+    cfg = _cfg(params, actuation_signals=["cable_residual"], cable_map=cable_map)
     offline, _, meta, report = build_dataset(sessions, s.fbg, labels, s.ground_truth, cfg, motors=motors, progress=False)
     channels = meta["channel_names"]
     names = cable_residual_names(channels)
@@ -122,7 +131,10 @@ def test_cable_residuals_are_the_bending_the_free_sweeps_map_does_not_explain(da
     assert not set(CABLE_INPUTS) & set(offline.columns)
     spec = FeatureSpec.model_validate(meta["features"])  # the fitted map travels with the spec
     coef = np.asarray(spec.cable_model)
-    assert coef.shape == (4, 6) and report["actuation"]["cable_model"]["sessions"] == ["off0"]
+    terms = 4 if cable_map == "linear" else 5
+    assert coef.shape == (terms, 6) and report["actuation"]["cable_model"]["sessions"] == ["off0"]
+    assert report["actuation"]["cable_model"]["map"] == cable_map and len(report["actuation"]["cable_model"]["inputs"]) == terms
+    assert ("cable_map" in meta["features"]) == (cable_map != "linear")  # a linear spec reads as before
     # the same rows' bending vectors, computed on their own, and their latest motor state
     bend_cfg = _cfg(params, actuation=False, shape=False, bending=True, temporal={"lags_ms": []}, reference_wavelength_nm=spec.reference_wavelength_nm)
     plain, *_ = build_dataset(sessions, s.fbg, labels, s.ground_truth, bend_cfg, progress=False)
@@ -131,6 +143,8 @@ def test_cable_residuals_are_the_bending_the_free_sweeps_map_does_not_explain(da
     m = motors.iloc[np.searchsorted(motors["t_ns"].to_numpy(), offline["t_ns"].to_numpy(), side="right") - 1]
     tl, tr = m["tension_left_n"].to_numpy(), m["tension_right_n"].to_numpy()
     design = np.column_stack([np.ones(len(m)), tl - tr, tl + tr, m["position_left_m"].to_numpy() - m["position_right_m"].to_numpy()])
+    if cable_map == "tension_cubic":
+        design = np.column_stack([design, (tl - tr) ** 3])
     ok = np.isfinite(bend).all(axis=1)
     expected_coef, *_ = np.linalg.lstsq(design[ok], bend[ok], rcond=None)
     np.testing.assert_allclose(coef, expected_coef, rtol=1e-6, atol=1e-6 * np.abs(expected_coef).max())

@@ -11,7 +11,9 @@ motor state at all is refused. The columns are named by
 ``cable_residual`` is the one input that mixes both sensors: per node, the
 measured bending vector less what the cables alone bend it by. In free motion
 the bending of every node is, to within about 1 %, a linear function of the
-two cables' tensions and strokes; align fits that map by least squares on the
+two cables' tensions and strokes, and closer with the cube of the tension
+difference (``cable_map: tension_cubic``: 8 ppm left in a held-out free
+sweep against 13-22; docs/labels.md); align fits that map by least squares on the
 offline free-sweep sessions (placement ``free<i>``: obstacle removed, as a lab
 records in a minute), stores it in the feature spec (``cable_model``) and
 takes the residual of every sample: the bending a contact adds, free of the
@@ -157,22 +159,35 @@ def actuation_map(spec: FeatureSpec, motor_names: Sequence[str], source: str) ->
     return actuation_values(unit, spec, motor_names, source)[merged_names(spec, motor_names)].to_numpy(np.float64).T.copy()
 
 
-def cable_design(inputs: np.ndarray) -> np.ndarray:
-    """``[1, T_1 - T_2, T_1 + T_2, u_1 - u_2]`` per row, from the :data:`CABLE_INPUTS` columns (n, 3)."""
+#: each cable map's terms, in :func:`cable_design` order (``FeatureSpec.cable_map``)
+CABLE_TERMS = {
+    "linear": ("1", "T_1 - T_2 (N)", "T_1 + T_2 (N)", "u_1 - u_2 (m)"),
+    "tension_cubic": ("1", "T_1 - T_2 (N)", "T_1 + T_2 (N)", "u_1 - u_2 (m)", "(T_1 - T_2)^3 (N^3)"),
+}
+
+
+def cable_design(inputs: np.ndarray, cable_map: str = "linear") -> np.ndarray:
+    """The :data:`CABLE_TERMS` of ``cable_map`` per row, from the :data:`CABLE_INPUTS` columns (n, 3):
+    ``[1, T_1 - T_2, T_1 + T_2, u_1 - u_2]``, then ``(T_1 - T_2)^3`` for ``tension_cubic``."""
     inputs = np.asarray(inputs, dtype=np.float64)
-    return np.column_stack([np.ones(len(inputs)), inputs])
+    columns = [np.ones(len(inputs)), inputs]
+    if cable_map == "tension_cubic":
+        columns.append(inputs[:, :1] ** 3)
+    elif cable_map != "linear":
+        raise DatasetError(f"unknown cable map {cable_map!r}; one of {', '.join(CABLE_TERMS)}")
+    return np.column_stack(columns)
 
 
-def fit_cable_model(bending_ppm: np.ndarray, inputs: np.ndarray) -> np.ndarray:
-    """The least-squares map (4, B) from :func:`cable_design` to the bending components (n, B)."""
-    coef, *_ = np.linalg.lstsq(cable_design(inputs), np.asarray(bending_ppm, dtype=np.float64), rcond=None)
+def fit_cable_model(bending_ppm: np.ndarray, inputs: np.ndarray, cable_map: str = "linear") -> np.ndarray:
+    """The least-squares map (terms, B) from :func:`cable_design` to the bending components (n, B)."""
+    coef, *_ = np.linalg.lstsq(cable_design(inputs, cable_map), np.asarray(bending_ppm, dtype=np.float64), rcond=None)
     return coef
 
 
-def cable_residuals(bending_ppm: np.ndarray, inputs: np.ndarray, cable_model: np.ndarray) -> np.ndarray:
+def cable_residuals(bending_ppm: np.ndarray, inputs: np.ndarray, cable_model: np.ndarray, cable_map: str = "linear") -> np.ndarray:
     """The :func:`cable_residual_names` columns (n, 2B + 1): the residual
     bending, the residual profile (each over the norm + 1 ppm) and that norm."""
-    residual = np.asarray(bending_ppm, dtype=np.float64) - cable_design(inputs) @ np.asarray(cable_model, dtype=np.float64)
+    residual = np.asarray(bending_ppm, dtype=np.float64) - cable_design(inputs, cable_map) @ np.asarray(cable_model, dtype=np.float64)
     norm = np.sqrt((residual**2).sum(axis=1, keepdims=True)) + 1.0  # ppm; +1 keeps a free sample finite
     return np.concatenate([residual, residual / norm, norm], axis=1)
 

@@ -29,6 +29,7 @@ import pandas as pd
 
 from contactguard.dataset.actuation import (
     CABLE_INPUTS,
+    CABLE_TERMS,
     actuation_names,
     bending_names,
     bending_spec,
@@ -471,13 +472,14 @@ def _fit_cable_model(
         )
     b, x = np.concatenate(bend), np.concatenate(inputs)
     ok = np.isfinite(b).all(axis=1) & np.isfinite(x).all(axis=1)
-    coef = fit_cable_model(b[ok], x[ok])
-    fit = b[ok] - cable_design(x[ok]) @ coef
+    coef = fit_cable_model(b[ok], x[ok], spec.cable_map)
+    fit = b[ok] - cable_design(x[ok], spec.cable_map) @ coef
     names = bending_names(channel_names)
     info = {
         "sessions": sessions,
         "samples": int(ok.sum()),
-        "inputs": ["1", "T_1 - T_2 (N)", "T_1 + T_2 (N)", "u_1 - u_2 (m)"],
+        "map": spec.cable_map,
+        "inputs": list(CABLE_TERMS[spec.cable_map]),
         "bending_rms_ppm": dict(zip(names, np.sqrt((b[ok] ** 2).mean(axis=0)).round(1).tolist(), strict=True)),
         "residual_rms_ppm": dict(zip(names, np.sqrt((fit**2).mean(axis=0)).round(1).tolist(), strict=True)),
     }
@@ -491,7 +493,7 @@ def add_cable_residuals(result: SessionAlignment, spec: FeatureSpec, channel_nam
     if spec.cable_model is None:
         raise DatasetError("align: cable_residual needs the spec's cable_model, which align fits on the offline free sweeps; it is never given by hand")
     table = result.table
-    values = cable_residuals(_bending(result, spec, channel_names), table[list(CABLE_INPUTS)].to_numpy(np.float64), np.asarray(spec.cable_model))
+    values = cable_residuals(_bending(result, spec, channel_names), table[list(CABLE_INPUTS)].to_numpy(np.float64), np.asarray(spec.cable_model), spec.cable_map)
     at = table.columns.get_loc(CABLE_INPUTS[0])
     block = pd.DataFrame(values, columns=cable_residual_names(channel_names), index=table.index)
     table = table.drop(columns=list(CABLE_INPUTS))

@@ -51,6 +51,10 @@ class TemporalSpec(Section):
         return int(round(gap_ms * 1e6))
 
 
+#: the number of terms of each cable map (dataset.actuation.cable_design)
+CABLE_MAP_TERMS = {"linear": 4, "tension_cubic": 5}
+
+
 class FeatureSpec(Section):
     """Which features a sample's wavelengths become (``dataset.features``).
 
@@ -109,9 +113,13 @@ class FeatureSpec(Section):
     actuation_for: Literal["all", "regressors"] = "all"
     # the cables' lever arm about the CM's axis, for "bend" (the rig's sim.cables.lever_arm_mm)
     actuation_lever_arm_mm: float = Field(default=2.5, gt=0)
+    # "cable_residual"'s map's terms (dataset.actuation.cable_design): "linear",
+    # [1, T_1 - T_2 (N), T_1 + T_2 (N), u_1 - u_2 (m)]; "tension_cubic", those and
+    # (T_1 - T_2)^3 (N^3): the free-motion bending is not linear in the tension
+    # difference to within the contact's share (docs/labels.md)
+    cable_map: Literal["linear", "tension_cubic"] = "linear"
     # "cable_residual"'s map, fitted by align (never given by hand): one row per
-    # input [1, T_1 - T_2 (N), T_1 + T_2 (N), u_1 - u_2 (m)], one column per
-    # bending component n<k>_bend_{x,y}_ppm
+    # term of cable_map, one column per bending component n<k>_bend_{x,y}_ppm
     cable_model: tuple[tuple[float, ...], ...] | None = None
 
     @model_validator(mode="after")
@@ -120,6 +128,15 @@ class FeatureSpec(Section):
             raise ValueError("actuation_signals is empty while actuation is on: name position, tension, bend or tension_balance, or set actuation false")
         if len(set(self.actuation_signals)) != len(self.actuation_signals):
             raise ValueError(f"actuation_signals {list(self.actuation_signals)} names a signal twice")
+        return self
+
+    @model_validator(mode="after")
+    def _cable_model_terms(self) -> FeatureSpec:
+        if self.cable_model is not None and len(self.cable_model) != CABLE_MAP_TERMS[self.cable_map]:
+            raise ValueError(
+                f"cable_model has {len(self.cable_model)} rows but cable_map {self.cable_map!r} has {CABLE_MAP_TERMS[self.cable_map]} terms; "
+                "refit it (dvc repro align)"
+            )
         return self
 
     @model_validator(mode="after")
@@ -145,10 +162,13 @@ class FeatureSpec(Section):
     def dump(self) -> dict[str, Any]:
         """The spec as dataset.json and the models' metadata store it: fields
         that are unset or mean what every earlier spec meant (cable_model
-        None; actuation_for "all", or with actuation off) left out, so such a
-        spec reads as before."""
+        None; cable_map "linear"; actuation_for "all", or with actuation off)
+        left out, so such a spec reads as before."""
         exclude = {
-            k for k, unset in (("cable_model", self.cable_model is None), ("actuation_for", self.actuation_for == "all" or not self.actuation)) if unset
+            k for k, unset in (
+                ("cable_model", self.cable_model is None), ("cable_map", self.cable_map == "linear"),
+                ("actuation_for", self.actuation_for == "all" or not self.actuation),
+            ) if unset
         }
         return self.model_dump(mode="json", exclude=exclude or None)
 

@@ -68,6 +68,7 @@ class MotorInput:
             if spec.cable_model is None:
                 raise ModelError(f"{where}: the model's spec has cable_residual without its fitted cable_model; retrain it (align fits the map)")
             self._cable = np.asarray(spec.cable_model, dtype=np.float64)
+            self._cable_map = spec.cable_map
             self._m, self._inv_ref = bending_maps(spec, channel_names)  # the bending spec's maps, as align's
             self._log_w = np.zeros(len(channel_names))
             self._free = np.zeros(self._m.shape[1])
@@ -88,7 +89,7 @@ class MotorInput:
         if self._cable is not None:
             # the bending the cables alone give, once per state (cable_design @ cable_model)
             k = self._cable_at
-            np.dot(cable_design(self._v[None, k : k + len(CABLE_INPUTS)])[0], self._cable, out=self._free)
+            np.dot(cable_design(self._v[None, k : k + len(CABLE_INPUTS)], self._cable_map)[0], self._cable, out=self._free)
         return True
 
     def reset(self) -> None:
