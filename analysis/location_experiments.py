@@ -25,9 +25,15 @@ and on the eleventh's):
     dvc exp run --temp -n seed10-weighted -S sim.seed=10
     dvc exp run --temp -n seed11-weighted -S sim.seed=11
 
+and of the thirteenth (the transfer check and the clip, then the cubic cable map):
+
+    dvc exp run --temp -n seed10-transfer -S sim.seed=10
+    dvc exp run --temp -n seed10-cubic -S sim.seed=10
+    dvc exp run --temp -n seed11-cubic -S sim.seed=11
+
 Usage (after those runs, in the same clone):
     python analysis/location_experiments.py seed10-blind seed10-trees baseline-trees seed10-force seed11-blind seed11-trees \\
-        seed10-weighted seed11-weighted \\
+        seed10-weighted seed11-weighted seed10-transfer seed10-cubic seed11-cubic \\
         [--out reports/analysis/location_experiments.json]
 """
 

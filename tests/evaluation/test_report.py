@@ -83,3 +83,14 @@ def test_the_card_says_the_location_is_clipped_and_checked_across_kinds() -> Non
     trees = _result("sqrt", baseline)
     trees.metadata["targets"]["location"]["clip"] = [10.94, 35.0]
     assert "(the output is their sum plus it), clipped to the 10.9-35.0 mm its labels span" in "\n".join(model_card_location_section(trees, []))
+
+
+def test_the_card_names_the_cable_map_the_residuals_are_taken_against() -> None:
+    result = _result("sqrt")
+    result.metadata["regressor_columns"] = ["n0_cable_res_x_ppm", "cable_res_norm_ppm"]
+    result.metadata["features"] = {"cable_model": [[0.0] * 6] * 5, "cable_map": "tension_cubic"}
+    text = "\n".join(model_card_location_section(result, []))
+    assert "a map of the cables' tensions and strokes and the cube of the tension difference, fitted on the offline free sweeps" in text
+    result.metadata["features"] = {"cable_model": [[0.0] * 6] * 4}
+    text = "\n".join(model_card_location_section(result, []))
+    assert "a map of the cables' tensions and strokes, fitted on" in text and "cube" not in text

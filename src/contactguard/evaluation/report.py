@@ -499,9 +499,14 @@ def model_card_location_section(result: LibraryResult, results: list[LibraryResu
         return []
     targets = result.metadata.get("targets") or {}
     own = result.metadata.get("regressor_columns") or []
+    features = result.metadata.get("features") or {}
+    cable = ""
+    if features.get("cable_model") is not None:
+        cubic = " and the cube of the tension difference" if features.get("cable_map") == "tension_cubic" else ""
+        cable = f", the cable residuals being the bending a map of the cables' tensions and strokes{cubic}, fitted on the offline free sweeps, does not explain"
     inputs = (
         f" They read the detector's FBG features and {len(own)} inputs of their own from the motor state "
-        f"(`{own[0]}` ... `{own[-1]}`; the detector never reads them): without a motor state the alarm sounds, "
+        f"(`{own[0]}` ... `{own[-1]}`; the detector never reads them{cable}): without a motor state the alarm sounds, "
         "with no location or force."
         if own
         else ""
