@@ -163,6 +163,8 @@ class ProfileBaseline:
         baseline of the graph input, computed in float64 and cast once."""
         from onnx import TensorProto, helper, numpy_helper
 
+        from contactguard.learners.onnx_export import _raise_default_opset
+
         g = model.graph
         mean, scale, factors, coef = self.terms()
         p = f"{output}_baseline"
@@ -218,8 +220,5 @@ class ProfileBaseline:
         node("MatMul", ["wterms" if self.power else "terms", "coef"], "value")
         node("Cast", ["value"], "value32", to=TensorProto.FLOAT)
         g.node.append(helper.make_node("Add", [trees, f"{p}_value32"], [output], name=f"{output}_plus_baseline"))
-        defaults = [o for o in model.opset_import if o.domain in ("", "ai.onnx")]
-        if not defaults:
-            model.opset_import.append(helper.make_opsetid("", MIN_OPSET))
-        for o in defaults:  # onnxmltools writes LightGBM's at 8 or 9; the merged model keeps the highest
-            o.version = max(o.version, MIN_OPSET)
+        # onnxmltools writes LightGBM's at 8 or 9; the merged model keeps the highest
+        _raise_default_opset(model, MIN_OPSET)

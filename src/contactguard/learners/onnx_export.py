@@ -87,6 +87,18 @@ def _rename_value(model: Any, old: str, new: str) -> None:
             out.name = new
 
 
+def _raise_default_opset(model: Any, version: int) -> None:
+    """The model's default-domain opset at ``version`` at least (added where it
+    has none: a graph of ai.onnx.ml nodes only, as onnxmltools writes)."""
+    from onnx import helper
+
+    defaults = [o for o in model.opset_import if o.domain in ("", "ai.onnx")]
+    if not defaults:
+        model.opset_import.append(helper.make_opsetid("", version))
+    for o in defaults:
+        o.version = max(o.version, version)
+
+
 def _set_shape(value_info: Any, dims: list[int | str]) -> None:
     shape = value_info.type.tensor_type.shape
     del shape.dim[:]

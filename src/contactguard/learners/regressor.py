@@ -273,7 +273,7 @@ def _clip(model: Any, output: str, span: tuple[float, float]) -> Any:
     """``output`` := Clip(it, the span's float32 ends): the graph's last node."""
     from onnx import helper, numpy_helper
 
-    from contactguard.learners.onnx_export import _rename_value
+    from contactguard.learners.onnx_export import _raise_default_opset, _rename_value
 
     g = model.graph
     raw = f"{output}_unclipped"
@@ -282,11 +282,7 @@ def _clip(model: Any, output: str, span: tuple[float, float]) -> Any:
         g.initializer.append(numpy_helper.from_array(np.asarray(value, np.float32), f"{output}_span_{end}"))
     g.node.append(helper.make_node("Clip", [raw, f"{output}_span_lo", f"{output}_span_hi"], [output], name=f"{output}_to_span"))
     g.output[0].name = output
-    defaults = [o for o in model.opset_import if o.domain in ("", "ai.onnx")]
-    if not defaults:  # a graph of ai.onnx.ml nodes only: Clip with its ends as inputs (11), as today's (13)
-        model.opset_import.append(helper.make_opsetid("", CLIP_OPSET))
-    for o in defaults:
-        o.version = max(o.version, CLIP_OPSET)
+    _raise_default_opset(model, CLIP_OPSET)
     return model
 
 
