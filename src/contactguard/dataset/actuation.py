@@ -32,7 +32,7 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-from contactguard.dataset.config import FeatureSpec, TemporalSpec
+from contactguard.dataset.config import CABLE_TERMS, FeatureSpec, TemporalSpec
 from contactguard.errors import DatasetError
 
 
@@ -157,13 +157,6 @@ def actuation_map(spec: FeatureSpec, motor_names: Sequence[str], source: str) ->
     unit = pd.DataFrame(np.eye(len(columns)), columns=columns)
     unit.insert(0, "t_ns", np.zeros(len(columns), np.int64))
     return actuation_values(unit, spec, motor_names, source)[merged_names(spec, motor_names)].to_numpy(np.float64).T.copy()
-
-
-#: each cable map's terms, in :func:`cable_design` order (``FeatureSpec.cable_map``)
-CABLE_TERMS = {
-    "linear": ("1", "T_1 - T_2 (N)", "T_1 + T_2 (N)", "u_1 - u_2 (m)"),
-    "tension_cubic": ("1", "T_1 - T_2 (N)", "T_1 + T_2 (N)", "u_1 - u_2 (m)", "(T_1 - T_2)^3 (N^3)"),
-}
 
 
 def cable_design(inputs: np.ndarray, cable_map: str = "linear") -> np.ndarray:

@@ -51,8 +51,11 @@ class TemporalSpec(Section):
         return int(round(gap_ms * 1e6))
 
 
-#: the number of terms of each cable map (dataset.actuation.cable_design)
-CABLE_MAP_TERMS = {"linear": 4, "tension_cubic": 5}
+#: each cable map's terms, in ``dataset.actuation.cable_design`` order (``FeatureSpec.cable_map``)
+CABLE_TERMS = {
+    "linear": ("1", "T_1 - T_2 (N)", "T_1 + T_2 (N)", "u_1 - u_2 (m)"),
+    "tension_cubic": ("1", "T_1 - T_2 (N)", "T_1 + T_2 (N)", "u_1 - u_2 (m)", "(T_1 - T_2)^3 (N^3)"),
+}
 
 
 class FeatureSpec(Section):
@@ -132,9 +135,10 @@ class FeatureSpec(Section):
 
     @model_validator(mode="after")
     def _cable_model_terms(self) -> FeatureSpec:
-        if self.cable_model is not None and len(self.cable_model) != CABLE_MAP_TERMS[self.cable_map]:
+        terms = len(CABLE_TERMS[self.cable_map])
+        if self.cable_model is not None and len(self.cable_model) != terms:
             raise ValueError(
-                f"cable_model has {len(self.cable_model)} rows but cable_map {self.cable_map!r} has {CABLE_MAP_TERMS[self.cable_map]} terms; "
+                f"cable_model has {len(self.cable_model)} rows but cable_map {self.cable_map!r} has {terms} terms; "
                 "refit it (dvc repro align)"
             )
         return self
